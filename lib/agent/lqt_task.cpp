@@ -1,0 +1,135 @@
+#include "agent/lqt_task.hpp"
+
+#include <cmath>
+#include <stdexcept>
+
+#include "linalg/eig.hpp"
+#include "signal/excitation.hpp"
+
+namespace scl::agent {
+
+std::vector<std::string> LqtTask::Z_names() const {
+  std::vector<std::string> out = X_names;
+  for (int i : agent_inputs) out.push_back(input_names[static_cast<std::size_t>(i)]);
+  return out;
+}
+
+Eigen::MatrixXd LqtTask::B1_columns(const std::vector<int>& inputs) const {
+  Eigen::MatrixXd out(B1.rows(), static_cast<Eigen::Index>(inputs.size()));
+  for (std::size_t j = 0; j < inputs.size(); ++j) out.col(static_cast<Eigen::Index>(j)) = B1.col(inputs[j]);
+  return out;
+}
+
+LqtTask make_lqt_task(const plant::LtiModel& plant, const signal::Reference& reference,
+                      const TaskParams& params) {
+  if (!plant.discrete) throw std::invalid_argument("make_lqt_task needs the discrete plant");
+  LqtTask t;
+  t.n = plant.n();
+  t.p = reference.p();
+  t.m = plant.m();
+  t.gamma = params.discount;
+  t.X_names = plant.state_names;
+  t.X_names.insert(t.X_names.end(), reference.names().begin(), reference.names().end());
+  t.input_names = plant.input_names;
+  const Eigen::Index N = t.n + t.p;
+  t.T = Eigen::MatrixXd::Zero(N, N);
+  t.T.topLeftCorner(t.n, t.n) = plant.A;
+  t.T.bottomRightCorner(t.p, t.p) = reference.F();
+  t.B1 = Eigen::MatrixXd::Zero(N, t.m);
+  t.B1.topRows(t.n) = plant.B;
+
+  for (const auto& name : params.agent_inputs) {
+    const int i = plant::index_of(plant.input_names, name);
+    if (i < 0) throw std::invalid_argument("agent input '" + name + "' is not an input of the plant");
+    for (int j : t.agent_inputs)
+      if (j == i) throw std::invalid_argument("agent input '" + name + "' listed twice");
+    t.agent_inputs.push_back(i);
+  }
+  if (t.agent_inputs.empty()) throw std::invalid_argument("the agent must drive at least one input");
+  for (int i = 0; i < static_cast<int>(t.m); ++i) {
+    bool agent = false;
+    for (int j : t.agent_inputs) agent = agent || j == i;
+    if (!agent) t.supervisor_inputs.push_back(i);
+  }
+
+  const auto E = static_cast<Eigen::Index>(params.errors.size());
+  if (E == 0) throw std::invalid_argument("the task needs at least one tracking or regulation error");
+  t.C1 = Eigen::MatrixXd::Zero(E, N);
+  t.Q = Eigen::MatrixXd::Zero(E, E);
+  for (Eigen::Index e = 0; e < E; ++e) {
+    const ErrorTerm& term = params.errors[static_cast<std::size_t>(e)];
+    const int s = plant::index_of(plant.state_names, term.state);
+    if (s < 0) throw std::invalid_argument("error state '" + term.state + "' is not a plant state");
+    t.C1(e, s) = 1.0;
+    if (!term.reference.empty()) {
+      const int r = plant::index_of(reference.names(), term.reference);
+      if (r < 0)
+        throw std::invalid_argument("error reference '" + term.reference + "' is not a reference signal");
+      t.C1(e, t.n + r) = -1.0;
+    }
+    if (!(term.weight >= 0.0)) throw std::invalid_argument("error weight must be >= 0");
+    t.Q(e, e) = term.weight;
+  }
+  t.Q1 = t.C1.transpose() * t.Q * t.C1;
+  const Eigen::VectorXd r = signal::broadcast(params.input_weight, t.m_a(), "input_weight");
+  if (!(r.array() > 0.0).all()) throw std::invalid_argument("input weights must be positive");
+  t.R = r.asDiagonal();
+  return t;
+}
+
+Eigen::MatrixXd full_gain(const LqtTask& task, const Eigen::MatrixXd& K_agent,
+                          const Eigen::MatrixXd& K_supervisor) {
+  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(task.m, task.n + task.p);
+  for (std::size_t i = 0; i < task.agent_inputs.size(); ++i)
+    K.row(task.agent_inputs[i]) = K_agent.row(static_cast<Eigen::Index>(i));
+  for (std::size_t i = 0; i < task.supervisor_inputs.size(); ++i)
+    K.row(task.supervisor_inputs[i]) = K_supervisor.row(static_cast<Eigen::Index>(i));
+  return K;
+}
+
+double closed_loop_radius(const LqtTask& task, const Eigen::MatrixXd& K_full) {
+  const Eigen::MatrixXd A = task.T.topLeftCorner(task.n, task.n);
+  const Eigen::MatrixXd B = task.B1.topRows(task.n);
+  return linalg::spectral_radius(A - B * K_full.leftCols(task.n));
+}
+
+Optimum lqt_optimum(const LqtTask& task, const Eigen::MatrixXd& K_supervisor) {
+  Optimum out;
+  Eigen::MatrixXd T_eff = task.T;
+  if (!task.supervisor_inputs.empty())
+    T_eff -= task.B1_columns(task.supervisor_inputs) * K_supervisor;
+  const Eigen::MatrixXd Ba = task.B1_columns(task.agent_inputs);
+  const double sg = std::sqrt(task.gamma);
+  out.dare = linalg::solve_dare(sg * T_eff, sg * Ba, task.Q1, task.R);
+  if (out.dare.X.size() == 0) return out;
+  const Eigen::MatrixXd& P = out.dare.X;
+  const Eigen::Index nx = task.n + task.p;
+  const Eigen::Index ma = task.m_a();
+  out.H.resize(nx + ma, nx + ma);
+  out.H.topLeftCorner(nx, nx) = task.Q1 + task.gamma * T_eff.transpose() * P * T_eff;
+  out.H.topRightCorner(nx, ma) = task.gamma * T_eff.transpose() * P * Ba;
+  out.H.bottomLeftCorner(ma, nx) = out.H.topRightCorner(nx, ma).transpose();
+  out.H.bottomRightCorner(ma, ma) = task.R + task.gamma * Ba.transpose() * P * Ba;
+  out.K = out.H.bottomRightCorner(ma, ma).ldlt().solve(out.H.bottomLeftCorner(ma, nx));
+  return out;
+}
+
+linalg::DareResult supervisor_lqr(const LqtTask& task, const Eigen::MatrixXd& Qx,
+                                  const Eigen::MatrixXd& R, Eigen::MatrixXd* K_supervisor) {
+  const auto ms = static_cast<Eigen::Index>(task.supervisor_inputs.size());
+  *K_supervisor = Eigen::MatrixXd::Zero(ms, task.n + task.p);
+  if (ms == 0) {
+    linalg::DareResult ok;
+    ok.status = linalg::DareStatus::kOk;
+    return ok;
+  }
+  const Eigen::MatrixXd A = task.T.topLeftCorner(task.n, task.n);
+  const Eigen::MatrixXd B = task.B1.topRows(task.n);
+  auto res = linalg::solve_dare(A, B, Qx, R);
+  if (res.K.size() != 0)
+    for (Eigen::Index i = 0; i < ms; ++i)
+      K_supervisor->row(i).head(task.n) = res.K.row(task.supervisor_inputs[static_cast<std::size_t>(i)]);
+  return res;
+}
+
+}  // namespace scl::agent

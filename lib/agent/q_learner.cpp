@@ -1,0 +1,155 @@
+#include "agent/q_learner.hpp"
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+namespace scl::agent {
+
+const char* to_string(UpdateStatus s) {
+  switch (s) {
+    case UpdateStatus::kCollecting: return "collecting";
+    case UpdateStatus::kAccepted: return "accepted";
+    case UpdateStatus::kRankDeficient: return "rank-deficient regressor (insufficient excitation)";
+    case UpdateStatus::kIllConditioned: return "ill-conditioned regressor";
+    case UpdateStatus::kNonFinite: return "non-finite data or solution";
+    case UpdateStatus::kSingularHuu: return "singular H_uu";
+  }
+  return "?";
+}
+
+void features(const Eigen::Ref<const Eigen::VectorXd>& Z, Eigen::Ref<Eigen::VectorXd> phi) {
+  const Eigen::Index d = Z.size();
+  Eigen::Index k = 0;
+  for (Eigen::Index i = 0; i < d; ++i) {
+    phi(k++) = Z(i) * Z(i);
+    for (Eigen::Index j = i + 1; j < d; ++j) phi(k++) = 2.0 * Z(i) * Z(j);
+  }
+}
+
+void unpack(const Eigen::Ref<const Eigen::VectorXd>& h, Eigen::Ref<Eigen::MatrixXd> H) {
+  const Eigen::Index d = H.rows();
+  Eigen::Index k = 0;
+  for (Eigen::Index i = 0; i < d; ++i)
+    for (Eigen::Index j = i; j < d; ++j) {
+      H(i, j) = h(k);
+      H(j, i) = h(k);
+      ++k;
+    }
+}
+
+QLearner::QLearner(const LearnerOptions& options, Eigen::Index nx, Eigen::Index ma, double gamma,
+                   const Eigen::MatrixXd& H0)
+    : options_(options), nx_(nx), ma_(ma), d_(nx + ma), nf_(feature_count(nx + ma)), gamma_(gamma) {
+  if (nx < 1 || ma < 1) throw std::invalid_argument("QLearner: empty state or input");
+  if (H0.rows() != d_ || H0.cols() != d_) throw std::invalid_argument("QLearner: H0 must be d x d");
+  if (!(options.sample_factor >= 1.0))
+    throw std::invalid_argument("QLearner: sample_factor must be >= 1 (need as many samples as parameters)");
+  rows_ = static_cast<Eigen::Index>(std::ceil(options.sample_factor * static_cast<double>(nf_)));
+  Phi_.resize(rows_, nf_);
+  b_.resize(rows_);
+  Z_.resize(d_);
+  Zn_.resize(d_);
+  phi_.resize(nf_);
+  phin_.resize(nf_);
+  qr_ = Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(rows_, nf_);
+  scale_.resize(nf_);
+  h_.resize(nf_);
+  H_candidate_.resize(d_, d_);
+  K_ = Eigen::MatrixXd::Zero(ma_, nx_);
+  H_ = H0;
+  derive_gain();
+}
+
+bool QLearner::set_kernel(const Eigen::MatrixXd& H) {
+  if (H.rows() != d_ || H.cols() != d_) throw std::invalid_argument("set_kernel: H must be d x d");
+  H_ = H;
+  return derive_gain();
+}
+
+bool QLearner::derive_gain() {
+  const auto Huu = H_.bottomRightCorner(ma_, ma_);
+  Eigen::FullPivLU<Eigen::MatrixXd> lu(Huu);
+  if (!lu.isInvertible() || !H_.allFinite()) {
+    K_.setZero();
+    return false;
+  }
+  K_ = lu.solve(H_.bottomLeftCorner(ma_, nx_));
+  return K_.allFinite();
+}
+
+UpdateOutcome QLearner::observe(const Eigen::Ref<const Eigen::VectorXd>& X,
+                                const Eigen::Ref<const Eigen::VectorXd>& u_a, double cost,
+                                const Eigen::Ref<const Eigen::VectorXd>& X_next) {
+  if (!options_.learning) return {};
+  Z_.head(nx_) = X;
+  Z_.tail(ma_) = u_a;
+  Zn_.head(nx_) = X_next;
+  Zn_.tail(ma_).noalias() = -K_ * X_next;  // the policy's own action, no excitation
+  features(Z_, phi_);
+  if (options_.algorithm == Algorithm::kValueIteration) {
+    Phi_.row(filled_) = phi_.transpose();
+    b_(filled_) = cost + gamma_ * Zn_.dot(H_ * Zn_);
+  } else {
+    features(Zn_, phin_);
+    Phi_.row(filled_) = (phi_ - gamma_ * phin_).transpose();
+    b_(filled_) = cost;
+  }
+  ++filled_;
+  if (filled_ < rows_) return {};
+  filled_ = 0;
+  return solve();
+}
+
+UpdateOutcome QLearner::solve() {
+  UpdateOutcome out;
+  if (!Phi_.allFinite() || !b_.allFinite()) {
+    out.status = UpdateStatus::kNonFinite;
+    return out;
+  }
+  // Equilibrate columns so the rank decision and the condition estimate do not depend on the
+  // physical units of the signals.
+  for (Eigen::Index j = 0; j < nf_; ++j) {
+    const double s = Phi_.col(j).norm();
+    scale_(j) = s > 0.0 ? 1.0 / s : 0.0;
+  }
+  if ((scale_.array() == 0.0).any()) {
+    out.status = UpdateStatus::kRankDeficient;
+    return out;
+  }
+  Phi_ = Phi_ * scale_.asDiagonal();
+  qr_.setThreshold(1e-12);
+  qr_.compute(Phi_);
+  const auto& R = qr_.matrixR();
+  const double r_max = std::abs(R(0, 0));
+  const double r_min = std::abs(R(nf_ - 1, nf_ - 1));
+  out.condition = r_min > 0.0 ? r_max / r_min : std::numeric_limits<double>::infinity();
+  if (qr_.rank() < nf_) {
+    out.status = UpdateStatus::kRankDeficient;
+    return out;
+  }
+  if (!(out.condition <= options_.max_condition)) {
+    out.status = UpdateStatus::kIllConditioned;
+    return out;
+  }
+  h_ = qr_.solve(b_);
+  h_.array() *= scale_.array();
+  if (!h_.allFinite()) {
+    out.status = UpdateStatus::kNonFinite;
+    return out;
+  }
+  unpack(h_, H_candidate_);
+  Eigen::FullPivLU<Eigen::MatrixXd> lu(H_candidate_.bottomRightCorner(ma_, ma_));
+  if (!lu.isInvertible()) {
+    out.status = UpdateStatus::kSingularHuu;
+    return out;
+  }
+  Eigen::LLT<Eigen::MatrixXd> llt(H_candidate_.bottomRightCorner(ma_, ma_));
+  out.H_uu_positive_definite = llt.info() == Eigen::Success;
+  H_.swap(H_candidate_);
+  derive_gain();
+  out.status = UpdateStatus::kAccepted;
+  return out;
+}
+
+}  // namespace scl::agent

@@ -1,0 +1,93 @@
+#pragma once
+// Model-free Q-learning for LQT (Kiumarsi et al. 2014; thesis §III.A, Eqs. 7–8, 3.21–3.22;
+// SPEC §4). q(X, u) = Zᵀ H Z, policy u = −K X with K = H_uu⁻¹ H_uX. Features φ(Z) are the upper
+// triangle of Z Zᵀ with off-diagonal entries counted twice, so φ(Z)ᵀ h = Zᵀ H Z for
+// h = upper triangle of H. One epoch holds sample_factor · d(d+1)/2 transitions; then
+//   VI: φ(Z_k)ᵀ h_{j+1} = c_k + γ Z'ᵀ H_j Z'
+//   PI: (φ(Z_k) − γ φ(Z'))ᵀ h_{j+1} = c_k
+// with Z' = [X_{k+1}; −K_j X_{k+1}], solved by column-pivoted Householder QR of the
+// column-equilibrated regressor (never the normal equations).
+#include <Eigen/Dense>
+#include <string>
+
+namespace scl::agent {
+
+enum class Algorithm { kValueIteration, kPolicyIteration };
+
+struct LearnerOptions {
+  Algorithm algorithm{Algorithm::kValueIteration};
+  double sample_factor{2.0};   ///< epoch length = ceil(sample_factor · d(d+1)/2)
+  double max_condition{1e10};  ///< reject an epoch whose equilibrated regressor is worse
+  bool learning{true};         ///< false: the kernel is frozen (evaluation stages)
+};
+
+enum class UpdateStatus {
+  kCollecting,         ///< epoch not complete
+  kAccepted,
+  kRankDeficient,      ///< regressor does not have full column rank (no PE)
+  kIllConditioned,     ///< condition estimate above max_condition
+  kNonFinite,          ///< NaN/inf in data or solution
+  kSingularHuu,        ///< H_uu not invertible: no policy
+};
+const char* to_string(UpdateStatus s);
+
+struct UpdateOutcome {
+  UpdateStatus status{UpdateStatus::kCollecting};
+  double condition{0.0};  ///< estimate from the R factor (|r_11| / |r_kk|)
+  bool H_uu_positive_definite{true};
+  bool updated() const { return status == UpdateStatus::kAccepted; }
+  bool attempted() const { return status != UpdateStatus::kCollecting; }
+};
+
+/// Number of kernel parameters d(d+1)/2.
+inline Eigen::Index feature_count(Eigen::Index d) { return d * (d + 1) / 2; }
+/// φ(Z) into `phi` (size d(d+1)/2). Does not allocate.
+void features(const Eigen::Ref<const Eigen::VectorXd>& Z, Eigen::Ref<Eigen::VectorXd> phi);
+/// Symmetric H from its upper triangle h (inverse of the packing used by features()).
+void unpack(const Eigen::Ref<const Eigen::VectorXd>& h, Eigen::Ref<Eigen::MatrixXd> H);
+
+class QLearner {
+ public:
+  /// nx = n + p (size of X), ma agent inputs, γ the discount, H0 the initial kernel
+  /// (d x d, d = nx + ma).
+  QLearner(const LearnerOptions& options, Eigen::Index nx, Eigen::Index ma, double gamma,
+           const Eigen::MatrixXd& H0);
+  QLearner(const QLearner&) = delete;
+  QLearner& operator=(const QLearner&) = delete;
+
+  /// Records the transition (X_k, u_a,k, c_k, X_{k+1}); at the end of an epoch solves for the
+  /// next kernel. On rejection H and K are kept. Does not allocate between updates.
+  UpdateOutcome observe(const Eigen::Ref<const Eigen::VectorXd>& X,
+                        const Eigen::Ref<const Eigen::VectorXd>& u_a, double cost,
+                        const Eigen::Ref<const Eigen::VectorXd>& X_next);
+
+  /// u = −K X. Does not allocate.
+  void act(const Eigen::Ref<const Eigen::VectorXd>& X, Eigen::Ref<Eigen::VectorXd> u) const {
+    u.noalias() = -K_ * X;
+  }
+  const Eigen::MatrixXd& H() const { return H_; }
+  const Eigen::MatrixXd& K() const { return K_; }
+  Eigen::Index epoch_length() const { return rows_; }
+  /// Sets the kernel (e.g. a transferred one) and derives K. Returns false if H_uu is singular
+  /// (then K is zero).
+  bool set_kernel(const Eigen::MatrixXd& H);
+
+ private:
+  bool derive_gain();
+  UpdateOutcome solve();
+
+  LearnerOptions options_;
+  Eigen::Index nx_, ma_, d_, nf_, rows_;
+  double gamma_;
+  Eigen::MatrixXd H_, K_;
+  // Epoch workspace, sized once.
+  Eigen::MatrixXd Phi_;
+  Eigen::VectorXd b_;
+  Eigen::Index filled_{0};
+  Eigen::VectorXd Z_, Zn_, phi_, phin_;
+  Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr_;
+  Eigen::VectorXd scale_, h_;
+  Eigen::MatrixXd H_candidate_;
+};
+
+}  // namespace scl::agent

@@ -1,0 +1,3 @@
+add_library(scl_config loader.cpp)
+add_library(scl::config ALIAS scl_config)
+target_link_libraries(scl_config PUBLIC scl::agent scl::plant scl::signal PRIVATE yaml-cpp fmt::fmt)

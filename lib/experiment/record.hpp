@@ -1,0 +1,70 @@
+#pragma once
+// Everything a stage produces (SPEC §9). Time series are row-major N x dim so a step writes one
+// contiguous row and the HDF5 writer stores them as they are.
+#include <Eigen/Dense>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace scl::experiment {
+
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+/// One attempted kernel update (accepted or rejected; a rejected one repeats the kept H, K).
+struct KernelUpdate {
+  double t{0.0};
+  int status{0};        ///< agent::UpdateStatus as int
+  double condition{0.0};
+  double gain_error{0.0};          ///< ‖K − K*‖_F / ‖K*‖_F after the update
+  double closed_loop_radius{0.0};  ///< ρ of the true plant under the full gain
+  Eigen::MatrixXd H;
+  Eigen::MatrixXd K;
+};
+
+struct StageMetrics {
+  bool stabilising{false};
+  double gain_error{0.0};
+  std::int64_t fss_entries{0};
+  std::int64_t interventions{0};
+  double tracking_rmse{0.0};  ///< RMS over all tracking errors and steps
+  Eigen::VectorXd tracking_rmse_per_signal;  ///< one per tracking error row
+  double wall_seconds{0.0};
+  double closed_loop_radius{0.0};
+  std::int64_t updates_accepted{0};
+  std::int64_t updates_rejected{0};
+  bool optimum_ok{false};
+  bool diverged{false};  ///< state became non-finite or exceeded the divergence limit
+  std::string note;      ///< numerical trouble reported for this stage
+};
+
+struct StageRecord {
+  std::string name;
+  double dt{0.0};
+  std::vector<std::string> state_names, input_names, reference_names, agent_input_names;
+  std::vector<std::string> kernel_names;       ///< names of Z = [x; r; u_a]
+  std::vector<std::string> tracking_names;     ///< "state-reference" per tracking row
+  std::int64_t steps{0};                       ///< steps actually simulated
+  Eigen::VectorXd t;
+  Eigen::VectorXi episode;
+  RowMatrix x, x_meas, r, u, u_agent;
+  Eigen::VectorXd cost;
+  std::vector<std::int8_t> safety_mode;  ///< -1 inactive
+  std::vector<KernelUpdate> updates;
+  Eigen::MatrixXd optimum_H, optimum_K;  ///< empty if the DARE failed
+  Eigen::MatrixXd supervisor_K;          ///< m_s x (n+p)
+  Eigen::MatrixXd initial_H;             ///< kernel at the start of the stage
+  std::vector<std::string> supervisor_input_names;
+  std::uint64_t seed{0};
+  StageMetrics metrics;
+};
+
+struct RunRecord {
+  std::string scl_version;
+  std::uint64_t seed{0};
+  std::string config_name;
+  std::string config_yaml;
+  std::vector<StageRecord> stages;
+  bool complete{true};  ///< false when interrupted
+};
+
+}  // namespace scl::experiment

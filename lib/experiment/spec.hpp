@@ -1,0 +1,105 @@
+#pragma once
+// Plain, validated description of a run: what lib/config produces from YAML and what the stage
+// runner consumes. Defaults live in the member initialisers and are documented in the README's
+// config reference.
+#include <Eigen/Dense>
+#include <cstdint>
+#include <string>
+#include <variant>
+#include <vector>
+
+#include "agent/lqt_task.hpp"
+#include "agent/q_learner.hpp"
+#include "plant/lti.hpp"
+#include "plant/mass_spring_damper.hpp"
+#include "plant/quadrotor.hpp"
+#include "signal/excitation.hpp"
+#include "signal/reference.hpp"
+
+namespace scl::experiment {
+
+struct QuadrotorSpec {
+  plant::QuadrotorParams params;
+  bool rotor_inputs{false};  ///< plant driven by rotor speeds Ω (B_Ω = B ξ)
+};
+
+using PlantSpec = std::variant<plant::LtiParams, plant::MsdParams, QuadrotorSpec>;
+
+/// Uniform initial condition for every plant state whose name matches one of `states`
+/// (exact names, or glob patterns with '*'). States matched by no range start at 0.
+struct InitialRange {
+  std::vector<std::string> states;
+  double lower{0.0};
+  double upper{0.0};
+};
+
+struct NoiseSpec {
+  std::vector<double> mean{0.0};  ///< one value or one per plant state
+  std::vector<double> std{0.0};
+};
+
+/// Per plant input (one value broadcast, or one per input). Empty: unbounded.
+struct BoundsSpec {
+  std::vector<double> lower;
+  std::vector<double> upper;
+};
+
+struct NoSupervisor {};
+/// LQR on the true model over all inputs (thesis Eq. 16); rows of supervisor inputs are used.
+struct LqrSupervisor {
+  std::vector<double> Q;  ///< diagonal, one per plant state (or one value)
+  std::vector<double> R;  ///< diagonal, one per plant input (or one value)
+};
+/// Fixed gains, one row per supervisor input, columns = plant states then references.
+struct GainSupervisor {
+  Eigen::MatrixXd K;
+};
+using SupervisorSpec = std::variant<NoSupervisor, LqrSupervisor, GainSupervisor>;
+
+/// Fatal bounds on restricted states (the FSS of SPEC §6); used for the fss_entries metric and
+/// by the safety filter.
+struct FatalBound {
+  std::string state;
+  double lower{0.0};
+  double upper{0.0};
+};
+
+enum class NewEntries { kIdentity, kZero };
+
+/// How a stage's initial kernel is formed from the previous stage's (SPEC §7).
+struct TransferSpec {
+  bool enabled{true};                    ///< false: start from H0 regardless of the previous stage
+  NewEntries new_entries{NewEntries::kIdentity};
+  bool new_inputs_from_supervisor{false};
+};
+
+struct StageSpec {
+  std::string name;
+  double dt{0.01};        ///< s
+  double duration{50.0};  ///< s, per episode
+  int episodes{1};        ///< > 1: offline learning, the plant reset each episode, H kept
+  PlantSpec plant;
+  signal::ReferenceParams reference;
+  agent::TaskParams task;
+  agent::LearnerOptions learner;
+  signal::ExcitationParams excitation{signal::GaussianExcitation{}};
+  NoiseSpec noise;
+  BoundsSpec bounds;
+  std::vector<InitialRange> initial_state;
+  SupervisorSpec supervisor;
+  std::vector<FatalBound> fatal_bounds;
+  TransferSpec transfer;
+  NewEntries initial_kernel{NewEntries::kIdentity};  ///< H0 = I or 0 (first stage, or no transfer)
+  /// Steps per episode.
+  std::int64_t steps() const { return static_cast<std::int64_t>(duration / dt + 0.5); }
+};
+
+struct RunSpec {
+  std::string name;          ///< config name (file stem unless given)
+  std::string source;        ///< file the config came from ("" for built-in)
+  std::string resolved_yaml; ///< the resolved configuration, written into every result
+  std::uint64_t seed{1};
+  std::vector<StageSpec> stages;
+};
+
+}  // namespace scl::experiment
