@@ -1,1 +1,44 @@
-int main() { return 0; }
+// scl: safe curriculum learning experiment runner. Exit codes: 0 ok, 1 run failure, 2 bad input,
+// 130 interrupted (a valid result file marked incomplete is left).
+#include <fmt/format.h>
+#include <spdlog/sinks/stdout_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+
+#include "commands.hpp"
+#include "common.hpp"
+#include "common/error.hpp"
+#include "scl/version.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"scl: safe curriculum learning of tracking controllers for unknown linear systems.\n"
+               "Without a subcommand, runs the default experiment."};
+  app.set_version_flag("--version", std::string("scl ") + scl::kVersion);
+  app.require_subcommand(0, 1);
+  app.fallthrough();  // global flags such as --quiet may follow the subcommand
+  scl::app::Globals globals;
+  app.add_flag("-q,--quiet", globals.quiet, "no per-stage summary or progress on stderr");
+  scl::app::add_run_command(app, globals);
+  scl::app::add_validate_command(app, globals);
+  scl::app::add_optimum_command(app, globals);
+  scl::app::add_sweep_command(app, globals);
+  scl::app::add_bench_command(app, globals);
+  auto stderr_sink = spdlog::stderr_logger_mt("scl");
+  stderr_sink->set_pattern("scl: %l: %v");
+  spdlog::set_default_logger(stderr_sink);
+  try {
+    app.parse(argc, argv);
+    if (app.get_subcommands().empty()) return scl::app::run_default(globals);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : scl::app::kBadInput;
+  } catch (const scl::InputError& e) {
+    fmt::print(stderr, "scl: error: {}\n", e.what());
+    return scl::app::kBadInput;
+  } catch (const std::exception& e) {
+    fmt::print(stderr, "scl: run failed: {}\n", e.what());
+    return scl::app::kRunFailure;
+  }
+  return globals.exit_code;
+}

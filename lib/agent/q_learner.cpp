@@ -56,6 +56,10 @@ QLearner::QLearner(const LearnerOptions& options, Eigen::Index nx, Eigen::Index 
   scale_.resize(nf_);
   h_.resize(nf_);
   H_candidate_.resize(d_, d_);
+  h_prev_.resize(nf_);
+  rhs_.resize(rows_);
+  for (Eigen::Index i = 0; i < d_; ++i)
+    for (Eigen::Index j = i; j < d_; ++j) policy_feature_.push_back(i >= nx_ || j >= nx_);
   K_ = Eigen::MatrixXd::Zero(ma_, nx_);
   H_ = H0;
   derive_gain();
@@ -118,21 +122,45 @@ UpdateOutcome QLearner::solve() {
     return out;
   }
   Phi_ = Phi_ * scale_.asDiagonal();
-  qr_.setThreshold(1e-12);
+  qr_.setThreshold(1e-11);
   qr_.compute(Phi_);
   const auto& R = qr_.matrixR();
-  const double r_max = std::abs(R(0, 0));
-  const double r_min = std::abs(R(nf_ - 1, nf_ - 1));
-  out.condition = r_min > 0.0 ? r_max / r_min : std::numeric_limits<double>::infinity();
-  if (qr_.rank() < nf_) {
+  const Eigen::Index rank = qr_.rank();
+  out.rank = rank;
+  if (rank == 0) {
     out.status = UpdateStatus::kRankDeficient;
     return out;
   }
+  out.condition = std::abs(R(0, 0)) / std::abs(R(rank - 1, rank - 1));
   if (!(out.condition <= options_.max_condition)) {
     out.status = UpdateStatus::kIllConditioned;
     return out;
   }
-  h_ = qr_.solve(b_);
+  // Previous kernel in the equilibrated coordinates; solve for the change from it, so entries
+  // outside the identifiable subspace keep their previous values.
+  Eigen::Index k = 0;
+  for (Eigen::Index i = 0; i < d_; ++i)
+    for (Eigen::Index j = i; j < d_; ++j, ++k) h_prev_(k) = H_(i, j) / scale_(k);
+  if (rank < nf_) {
+    // Null space of R P' is P [−R11⁻¹ R12; I]; reject if it touches a policy feature.
+    const Eigen::Index nn = nf_ - rank;
+    const Eigen::MatrixXd R11 = R.topLeftCorner(rank, rank);
+    Eigen::MatrixXd N_top = -R11.triangularView<Eigen::Upper>().solve(R.topRightCorner(rank, nn));
+    const auto& perm = qr_.colsPermutation().indices();
+    for (Eigen::Index c = 0; c < nn; ++c) {
+      const double norm = std::sqrt(N_top.col(c).squaredNorm() + 1.0);
+      for (Eigen::Index i = 0; i < nf_; ++i) {
+        const double v = i < rank ? N_top(i, c) : (i - rank == c ? 1.0 : 0.0);
+        if (policy_feature_[static_cast<std::size_t>(perm(i))] && std::abs(v) > 1e-6 * norm) {
+          out.status = UpdateStatus::kRankDeficient;
+          return out;
+        }
+      }
+    }
+  }
+  rhs_.noalias() = b_ - Phi_ * h_prev_;
+  h_ = qr_.solve(rhs_);  // basic solution: zero change on the dependent columns
+  h_ += h_prev_;
   h_.array() *= scale_.array();
   if (!h_.allFinite()) {
     out.status = UpdateStatus::kNonFinite;

@@ -7,8 +7,16 @@
 //   PI: (φ(Z_k) − γ φ(Z'))ᵀ h_{j+1} = c_k
 // with Z' = [X_{k+1}; −K_j X_{k+1}], solved by column-pivoted Householder QR of the
 // column-equilibrated regressor (never the normal equations).
+//
+// Rank deficiency that does not touch the policy is accepted: with several reference
+// oscillators, a_i² = r_i,1² + r_i,2²/ω_i² is constant along every trajectory, so the r–r
+// diagonal features are exactly dependent and those kernel entries are not identifiable from
+// data. If the regressor's null space has no component on a feature involving u (the entries
+// that define K = H_uu⁻¹ H_uX), the update keeps the previous value of the unidentifiable
+// entries and determines the rest; otherwise the epoch is rejected as rank-deficient.
 #include <Eigen/Dense>
 #include <string>
+#include <vector>
 
 namespace scl::agent {
 
@@ -33,7 +41,8 @@ const char* to_string(UpdateStatus s);
 
 struct UpdateOutcome {
   UpdateStatus status{UpdateStatus::kCollecting};
-  double condition{0.0};  ///< estimate from the R factor (|r_11| / |r_kk|)
+  double condition{0.0};  ///< estimate from the R factor (|r_11| / |r_kk|) over its rank
+  Eigen::Index rank{0};   ///< numerical rank of the regressor (< d(d+1)/2: some entries kept)
   bool H_uu_positive_definite{true};
   bool updated() const { return status == UpdateStatus::kAccepted; }
   bool attempted() const { return status != UpdateStatus::kCollecting; }
@@ -88,6 +97,8 @@ class QLearner {
   Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr_;
   Eigen::VectorXd scale_, h_;
   Eigen::MatrixXd H_candidate_;
+  Eigen::VectorXd h_prev_, rhs_;
+  std::vector<bool> policy_feature_;  ///< feature involves an agent input
 };
 
 }  // namespace scl::agent

@@ -1,1 +1,513 @@
-// placeholder
+// The schema of docs/config-reference.md: document tree -> RunSpec, one reader per section.
+#include "config/loader.hpp"
+
+#include <fmt/format.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <stdexcept>
+
+#include "common/error.hpp"
+#include "config/document.hpp"
+#include "config/fields.hpp"
+
+namespace scl::config {
+namespace {
+
+using experiment::StageSpec;
+
+// Limits of the reference ("so a typo cannot exhaust memory").
+constexpr double kMaxStepsPerStage = 1e8;
+constexpr double kMaxRecordedNumbers = 2e9;
+constexpr Eigen::Index kMaxKernelDimension = 64;
+constexpr std::int64_t kMaxTones = 10000;
+constexpr std::int64_t kMaxEpisodes = 1000000000;
+
+/// Names of a stage's signals, for the rules that refer to them.
+struct Signals {
+  std::vector<std::string> states, inputs, references;
+  std::vector<std::string> agent_inputs;
+};
+
+bool contains(const std::vector<std::string>& names, const std::string& name) {
+  for (const auto& n : names)
+    if (n == name) return true;
+  return false;
+}
+
+/// "one of a, b, c" for messages (long lists shortened).
+std::string one_of(const std::vector<std::string>& names) {
+  constexpr std::size_t kShown = 16;
+  std::string out;
+  for (std::size_t i = 0; i < names.size() && i < kShown; ++i) out += (i ? ", " : "") + names[i];
+  if (names.size() > kShown) out += ", ... (" + std::to_string(names.size()) + " in all)";
+  return "one of " + out;
+}
+
+bool glob_match(const char* p, const char* s) {
+  if (*p == '\0') return *s == '\0';
+  if (*p == '*') return glob_match(p + 1, s) || (*s != '\0' && glob_match(p, s + 1));
+  if (*s == '\0') return false;
+  return (*p == '?' || *p == *s) && glob_match(p + 1, s + 1);
+}
+
+/// The section `key` of `m`, or an empty mapping standing in for it (so defaults come from one
+/// code path). `storage` holds the stand-in.
+Field section(const MapField& m, const char* key, Node& storage) {
+  if (auto f = m.get(key)) return *f;
+  storage = Node{};
+  storage.kind = Node::Kind::kMap;
+  storage.mark = m.field().node->mark;
+  return m.field().child(key, storage);
+}
+
+/// Index of the mapping's `type` in `types`; `fallback` when absent (required if npos).
+std::size_t read_type(const Field& f, const std::vector<std::string>& types, std::size_t fallback) {
+  if (!f.node->is_map()) f.fail("expected a mapping, got " + f.node->describe());
+  const Node* t = f.node->find("type");
+  if (t == nullptr && fallback == std::string::npos)
+    Field{f.node, f.path + ".type"}.fail("required key is missing (expected " + one_of(types) +
+                                         ")");
+  return t == nullptr ? fallback : read_choice(f.child("type", *t), types);
+}
+
+template <class F>
+auto wrap_invalid_argument(const Field& f, F&& build) {
+  try {
+    return build();
+  } catch (const std::invalid_argument& e) {
+    f.fail(e.what());
+  }
+}
+
+plant::LtiModel read_msd(const MapField& m, experiment::PlantSpec* out) {
+  plant::MsdParams p;
+  for (const Field& item : read_list(m.need("masses"), true)) {
+    const MapField mm(item, {"name", "m", "k", "c"});
+    plant::Mass mass;
+    const Field name = mm.need("name");
+    mass.name = read_name(name);
+    for (const auto& other : p.masses)
+      if (other.name == mass.name) name.fail("duplicate mass name \"" + mass.name + "\"");
+    mass.m = read_number(mm.need("m"), Sign::kPositive);
+    mass.k = read_number(mm.need("k"));
+    mass.c = read_number(mm.need("c"));
+    p.masses.push_back(mass);
+  }
+  *out = p;
+  return wrap_invalid_argument(m.field(), [&] { return plant::mass_spring_damper(p); });
+}
+
+plant::LtiModel read_lti(const MapField& m, experiment::PlantSpec* out) {
+  plant::LtiParams p;
+  const Field A = m.need("A");
+  p.A = read_matrix(A);
+  const auto n = p.A.rows();
+  if (n == 0 || p.A.cols() != n)
+    A.fail("expected a square non-empty matrix, got " + std::to_string(n) + "x" +
+           std::to_string(p.A.cols()));
+  const Field B = m.need("B");
+  p.B = read_matrix(B);
+  if (p.B.rows() != n)
+    B.fail("expected " + std::to_string(n) + " rows (one per row of A), got " +
+           std::to_string(p.B.rows()));
+  if (p.B.cols() == 0) B.fail("expected at least one column, got 0");
+  if (auto f = m.get("discrete")) p.discrete = read_bool(*f);
+  const auto names = [](const Field& f, Eigen::Index count, const char* per) {
+    std::vector<std::string> v = read_names(f);
+    if (static_cast<Eigen::Index>(v.size()) != count)
+      f.fail("expected " + std::to_string(count) + " names (one per " + per + "), got " +
+             std::to_string(v.size()));
+    return v;
+  };
+  if (auto f = m.get("states")) p.state_names = names(*f, n, "row of A");
+  if (auto f = m.get("inputs")) p.input_names = names(*f, p.B.cols(), "column of B");
+  plant::LtiModel model = wrap_invalid_argument(m.field(), [&] { return plant::make_lti(p); });
+  for (std::size_t j = 0; j < model.input_names.size(); ++j) {
+    const int i = plant::index_of(model.state_names, model.input_names[j]);
+    if (i < 0) continue;
+    const auto inputs = m.get("inputs");
+    (inputs ? inputs->item(j) : m.need("states").item(static_cast<std::size_t>(i)))
+        .fail("name \"" + model.input_names[j] + "\" is both a state and an input name");
+  }
+  p.state_names = model.state_names;  // defaults made explicit, as in the resolved config
+  p.input_names = model.input_names;
+  *out = p;
+  return model;
+}
+
+plant::LtiModel read_quadrotor(const MapField& m, experiment::PlantSpec* out) {
+  experiment::QuadrotorSpec q;
+  plant::QuadrotorParams& p = q.params;
+  if (auto f = m.get("reduced")) p.reduced = read_bool(*f);
+  if (auto f = m.get("rotor_inputs")) q.rotor_inputs = read_bool(*f);
+  const struct {
+    const char* key;
+    double* value;
+    Sign sign;
+  } numbers[] = {{"Ixx", &p.Ixx, Sign::kPositive},
+                 {"Iyy", &p.Iyy, Sign::kPositive},
+                 {"Izz", &p.Izz, Sign::kPositive},
+                 {"mass", &p.mass, Sign::kPositive},
+                 {"g", &p.g, Sign::kAny},
+                 {"arm_length", &p.arm_length, Sign::kPositive},
+                 {"arm_angle_deg", &p.arm_angle_deg, Sign::kAny},
+                 {"b", &p.b, Sign::kPositive},
+                 {"d", &p.d, Sign::kPositive}};
+  for (const auto& num : numbers)
+    if (auto f = m.get(num.key)) *num.value = read_number(*f, num.sign);
+  *out = q;
+  return wrap_invalid_argument(m.field(), [&] {
+    return q.rotor_inputs ? plant::quadrotor_rotor_input(p) : plant::quadrotor(p);
+  });
+}
+
+plant::LtiModel read_plant(const Field& f, experiment::PlantSpec* out) {
+  switch (read_type(f, {"mass_spring_damper", "lti", "quadrotor"}, std::string::npos)) {
+    case 0:
+      return read_msd(MapField(f, {"type", "masses"}), out);
+    case 1:
+      return read_lti(MapField(f, {"type", "A", "B", "discrete", "states", "inputs"}), out);
+    default:
+      return read_quadrotor(MapField(f, {"type", "reduced", "rotor_inputs", "Ixx", "Iyy", "Izz",
+                                         "mass", "g", "arm_length", "arm_angle_deg", "b", "d"}),
+                            out);
+  }
+}
+
+signal::ReferenceParams read_reference(const Field& f, Signals* sig) {
+  signal::ReferenceParams out;
+  for (const Field& item : read_list(f)) {
+    const MapField m(item, {"name", "amplitude", "frequency", "unit", "phase"});
+    signal::Sinusoid s;
+    const Field name = m.need("name");
+    s.name = read_name(name);
+    for (const std::string& r : {s.name, s.name + ".rate"}) {
+      if (contains(sig->states, r) || contains(sig->inputs, r))
+        name.fail("reference state \"" + r + "\" has the name of a plant signal");
+      if (contains(sig->references, r)) name.fail("reference state \"" + r + "\" is defined twice");
+      sig->references.push_back(r);
+    }
+    s.amplitude = read_number(m.need("amplitude"));
+    const double frequency = read_number(m.need("frequency"), Sign::kNonNegative);
+    const bool hz = read_choice(m.need("unit"), {"rad/s", "Hz"}) == 1;
+    s.omega = hz ? 2.0 * M_PI * frequency : frequency;
+    if (auto ph = m.get("phase")) {
+      if (ph->node->kind == Node::Kind::kSequence) {
+        std::tie(s.phase_lo, s.phase_hi) = read_range(*ph, false);
+      } else {
+        s.phase_lo = s.phase_hi = read_number(*ph);
+      }
+    }
+    out.sinusoids.push_back(s);
+  }
+  return out;
+}
+
+void read_agent(const Field& f, StageSpec* s, Signals* sig) {
+  const MapField m(f, {"inputs", "algorithm", "discount", "sample_factor", "max_condition",
+                       "learning", "initial_kernel"});
+  sig->agent_inputs = sig->inputs;
+  if (auto in = m.get("inputs")) {
+    sig->agent_inputs = read_names(*in);
+    if (sig->agent_inputs.empty()) in->fail("expected a non-empty list of plant inputs, got []");
+    for (std::size_t j = 0; j < sig->agent_inputs.size(); ++j)
+      if (!contains(sig->inputs, sig->agent_inputs[j]))
+        in->item(j).fail("expected a plant input (" + one_of(sig->inputs) + "), got \"" +
+                         sig->agent_inputs[j] + "\"");
+  }
+  s->task.agent_inputs = sig->agent_inputs;
+  if (auto a = m.get("algorithm"))
+    s->learner.algorithm = read_choice(*a, {"vi", "pi"}) == 0 ? agent::Algorithm::kValueIteration
+                                                              : agent::Algorithm::kPolicyIteration;
+  if (auto d = m.get("discount")) {
+    s->task.discount = read_number(*d);
+    if (!(s->task.discount > 0.0 && s->task.discount <= 1.0))
+      d->fail("expected a number in (0, 1], got " + d->node->scalar);
+  }
+  const auto at_least_one = [](const Field& v) {
+    const double x = read_number(v);
+    if (!(x >= 1.0)) v.fail("expected a number >= 1, got " + v.node->scalar);
+    return x;
+  };
+  if (auto v = m.get("sample_factor")) s->learner.sample_factor = at_least_one(*v);
+  if (auto v = m.get("max_condition")) s->learner.max_condition = at_least_one(*v);
+  if (auto v = m.get("learning")) s->learner.learning = read_bool(*v);
+  if (auto v = m.get("initial_kernel"))
+    s->initial_kernel = read_choice(*v, {"identity", "zero"}) == 0
+                            ? experiment::NewEntries::kIdentity
+                            : experiment::NewEntries::kZero;
+}
+
+void read_task(const Field& f, StageSpec* s, const Signals& sig) {
+  const MapField m(f, {"errors", "input_weight"});
+  for (const Field& item : read_list(m.need("errors"), true)) {
+    const MapField em(item, {"state", "reference", "weight"});
+    agent::ErrorTerm term;
+    const Field state = em.need("state");
+    term.state = read_name(state);
+    if (!contains(sig.states, term.state))
+      state.fail("expected a plant state (" + one_of(sig.states) + "), got \"" + term.state + "\"");
+    if (auto r = em.get("reference")) {
+      term.reference = read_name(*r);
+      if (!contains(sig.references, term.reference))
+        r->fail(sig.references.empty()
+                    ? "the stage has no reference, got \"" + term.reference + "\""
+                    : "expected a reference state (" + one_of(sig.references) + "), got \"" +
+                          term.reference + "\"");
+    }
+    if (auto w = em.get("weight")) term.weight = read_number(*w, Sign::kNonNegative);
+    s->task.errors.push_back(term);
+  }
+  s->task.input_weight = std::vector<double>(sig.agent_inputs.size(), 1.0);
+  if (auto w = m.get("input_weight"))
+    s->task.input_weight = read_values(*w, sig.agent_inputs.size(), "agent input", Sign::kPositive);
+}
+
+signal::ExcitationParams read_excitation(const Field& f, double dt, std::size_t m_inputs) {
+  switch (read_type(f, {"none", "gaussian", "multisine"}, 1)) {
+    case 0:
+      (void)MapField(f, {"type"});
+      return signal::NoExcitation{};
+    case 1: {
+      const MapField m(f, {"type", "mean", "std"});
+      signal::GaussianExcitation g;
+      g.mean = std::vector<double>(m_inputs, 0.0);
+      g.std = std::vector<double>(m_inputs, 1.0);
+      if (auto v = m.get("mean")) g.mean = read_values(*v, m_inputs, "plant input");
+      if (auto v = m.get("std"))
+        g.std = read_values(*v, m_inputs, "plant input", Sign::kNonNegative);
+      return g;
+    }
+    default: {
+      const MapField m(f, {"type", "amplitude", "f_lo", "f_hi", "tones"});
+      signal::MultisineExcitation ms;
+      ms.amplitude = std::vector<double>(m_inputs, ms.amplitude.at(0));
+      if (auto v = m.get("amplitude"))
+        ms.amplitude = read_values(*v, m_inputs, "plant input", Sign::kNonNegative);
+      if (auto v = m.get("f_lo")) ms.f_lo = read_number(*v, Sign::kPositive);
+      const auto f_hi = m.get("f_hi");
+      const Field hi = f_hi ? *f_hi : Field{f.node, f.path + ".f_hi"};
+      if (f_hi) ms.f_hi = read_number(hi);
+      if (!(ms.f_hi >= ms.f_lo))
+        hi.fail("expected a number >= f_lo (" + format_number(ms.f_lo) + "), got " +
+                format_number(ms.f_hi));
+      if (!(ms.f_hi < 0.5 / dt))
+        hi.fail("expected a number below the Nyquist frequency 1/(2 dt) = " +
+                format_number(0.5 / dt) + " Hz, got " + format_number(ms.f_hi));
+      if (auto v = m.get("tones")) ms.tones = static_cast<int>(read_integer(*v, 1, kMaxTones));
+      return ms;
+    }
+  }
+}
+
+experiment::NoiseSpec read_noise(const Field& f, std::size_t n) {
+  const MapField m(f, {"mean", "std"});
+  experiment::NoiseSpec out{std::vector<double>(n, 0.0), std::vector<double>(n, 0.0)};
+  if (auto v = m.get("mean")) out.mean = read_values(*v, n, "plant state");
+  if (auto v = m.get("std")) out.std = read_values(*v, n, "plant state", Sign::kNonNegative);
+  return out;
+}
+
+experiment::BoundsSpec read_bounds(const Field& f, const Signals& sig) {
+  const MapField m(f, {"lower", "upper"});
+  experiment::BoundsSpec out;
+  const auto lower = m.get("lower");
+  const auto upper = m.get("upper");
+  if (!lower && !upper) return out;  // unbounded
+  if (!lower || !upper)
+    Field{f.node, f.path + (lower ? ".upper" : ".lower")}.fail(
+        "required key is missing (lower and upper go together)");
+  out.lower = read_values(*lower, sig.inputs.size(), "plant input");
+  out.upper = read_values(*upper, sig.inputs.size(), "plant input");
+  for (std::size_t i = 0; i < sig.inputs.size(); ++i)
+    if (!(out.lower[i] <= out.upper[i]))
+      f.fail("expected lower <= upper, got " + format_number(out.lower[i]) + " > " +
+             format_number(out.upper[i]) + " for input \"" + sig.inputs[i] + "\"");
+  return out;
+}
+
+std::vector<experiment::InitialRange> read_initial_state(const Field& f, const Signals& sig) {
+  std::vector<experiment::InitialRange> out;
+  for (const Field& item : read_list(f)) {
+    const MapField m(item, {"states", "range"});
+    experiment::InitialRange r;
+    const Field states = m.need("states");
+    r.states = read_names(states);
+    if (r.states.empty()) states.fail("expected a non-empty list of state names, got []");
+    for (std::size_t j = 0; j < r.states.size(); ++j) {
+      bool matched = false;
+      for (const auto& s : sig.states)
+        matched = matched || glob_match(r.states[j].c_str(), s.c_str());
+      if (!matched)
+        states.item(j).fail("expected a plant state or a pattern matching one (" +
+                            one_of(sig.states) + "), got \"" + r.states[j] + "\"");
+    }
+    std::tie(r.lower, r.upper) = read_range(m.need("range"), false);
+    out.push_back(r);
+  }
+  return out;
+}
+
+experiment::SupervisorSpec read_supervisor(const Field& f, const Signals& sig) {
+  switch (read_type(f, {"none", "lqr", "gains"}, 0)) {
+    case 0:
+      (void)MapField(f, {"type"});
+      return experiment::NoSupervisor{};
+    case 1: {
+      const MapField m(f, {"type", "Q", "R"});
+      return experiment::LqrSupervisor{
+          read_values(m.need("Q"), sig.states.size(), "plant state", Sign::kNonNegative),
+          read_values(m.need("R"), sig.inputs.size(), "plant input", Sign::kPositive)};
+    }
+    default: {
+      const MapField m(f, {"type", "K"});
+      const Field kf = m.need("K");
+      Eigen::MatrixXd K = read_matrix(kf);
+      const auto rows = static_cast<Eigen::Index>(sig.inputs.size() - sig.agent_inputs.size());
+      const auto cols = static_cast<Eigen::Index>(sig.states.size() + sig.references.size());
+      if (rows == 0 && K.size() == 0) K.resize(0, cols);
+      if (K.rows() != rows || K.cols() != cols)
+        kf.fail("expected a " + std::to_string(rows) + "x" + std::to_string(cols) +
+                " matrix (one row per supervisor input, n + p columns), got " +
+                std::to_string(K.rows()) + "x" + std::to_string(K.cols()));
+      return experiment::GainSupervisor{K};
+    }
+  }
+}
+
+std::vector<experiment::FatalBound> read_fatal_bounds(const Field& f, const Signals& sig) {
+  std::vector<experiment::FatalBound> out;
+  for (const Field& item : read_list(f)) {
+    const MapField m(item, {"state", "range"});
+    experiment::FatalBound b;
+    const Field state = m.need("state");
+    b.state = read_name(state);
+    if (!contains(sig.states, b.state))
+      state.fail("expected a plant state (" + one_of(sig.states) + "), got \"" + b.state + "\"");
+    std::tie(b.lower, b.upper) = read_range(m.need("range"), true);
+    out.push_back(b);
+  }
+  return out;
+}
+
+experiment::TransferSpec read_transfer(const Field& f) {
+  const MapField m(f, {"enabled", "new_entries", "new_inputs_from_supervisor"});
+  experiment::TransferSpec t;
+  if (auto v = m.get("enabled")) t.enabled = read_bool(*v);
+  if (auto v = m.get("new_entries"))
+    t.new_entries = read_choice(*v, {"identity", "zero"}) == 0 ? experiment::NewEntries::kIdentity
+                                                               : experiment::NewEntries::kZero;
+  if (auto v = m.get("new_inputs_from_supervisor")) t.new_inputs_from_supervisor = read_bool(*v);
+  return t;
+}
+
+/// Reads stage `index`; returns the numbers it records (for the per-run limit).
+double read_stage(const Field& f, std::size_t index, StageSpec* s) {
+  const MapField m(
+      f, {"name", "dt", "duration", "episodes", "plant", "reference", "agent", "task", "excitation",
+          "noise", "bounds", "initial_state", "supervisor", "fatal_bounds", "transfer"});
+  Node storage;
+  s->name = "stage" + std::to_string(index);
+  if (auto v = m.get("name")) s->name = read_name(*v);
+  if (auto v = m.get("dt")) s->dt = read_number(*v, Sign::kPositive);
+  const auto given = m.get("duration");
+  const Field duration = given.value_or(Field{f.node, f.path + ".duration"});
+  if (given) s->duration = read_number(duration, Sign::kPositive);
+  if (auto v = m.get("episodes")) s->episodes = static_cast<int>(read_integer(*v, 1, kMaxEpisodes));
+  const double steps = s->episodes * (s->duration / s->dt);
+  if (!(steps <= kMaxStepsPerStage))
+    duration.fail("episodes x duration / dt = " + fmt::format("{:.3g}", steps) +
+                  " steps, more than the limit of 1e8 per stage");
+  if (s->steps() < 1)
+    duration.fail("expected at least one step of dt = " + format_number(s->dt) + ", got " +
+                  format_number(s->duration));
+
+  Signals sig;
+  const plant::LtiModel model = read_plant(m.need("plant"), &s->plant);
+  sig.states = model.state_names;
+  sig.inputs = model.input_names;
+  if (auto v = m.get("reference")) s->reference = read_reference(*v, &sig);
+  read_agent(section(m, "agent", storage), s, &sig);
+  const auto n = sig.states.size(), p = sig.references.size(), mi = sig.inputs.size();
+  const auto d = static_cast<Eigen::Index>(n + p + sig.agent_inputs.size());
+  if (d > kMaxKernelDimension)
+    f.fail("kernel dimension d = n + p + m_a = " + std::to_string(n) + " + " + std::to_string(p) +
+           " + " + std::to_string(sig.agent_inputs.size()) + " = " + std::to_string(d) +
+           ", more than the limit of " + std::to_string(kMaxKernelDimension));
+  read_task(m.need("task"), s, sig);
+  s->excitation = read_excitation(section(m, "excitation", storage), s->dt, mi);
+  s->noise = read_noise(section(m, "noise", storage), n);
+  s->bounds = read_bounds(section(m, "bounds", storage), sig);
+  if (auto v = m.get("initial_state")) s->initial_state = read_initial_state(*v, sig);
+  s->supervisor = read_supervisor(section(m, "supervisor", storage), sig);
+  if (auto v = m.get("fatal_bounds")) s->fatal_bounds = read_fatal_bounds(*v, sig);
+  s->transfer = read_transfer(section(m, "transfer", storage));
+  // t, x, x_meas, r, u, u_agent, cost per step.
+  return steps * static_cast<double>(2 * n + p + 2 * mi + 2);
+}
+
+experiment::RunSpec read_run(const Node& root, const std::string& source) {
+  const MapField m(Field{&root, ""}, {"name", "description", "seed", "defaults", "stages"});
+  experiment::RunSpec spec;
+  spec.source = source;
+  spec.name = std::filesystem::path(source).stem().string();
+  if (spec.name.empty()) spec.name = "config";
+  if (auto v = m.get("name")) spec.name = read_name(*v);
+  if (auto v = m.get("description")) read_string(*v);
+  if (auto v = m.get("seed"))
+    spec.seed = static_cast<std::uint64_t>(read_integer(*v, 0, INT64_MAX));
+  Node no_defaults;
+  no_defaults.kind = Node::Kind::kMap;
+  const Node* defaults = &no_defaults;
+  if (auto v = m.get("defaults")) {
+    if (!v->node->is_map()) v->fail("expected a mapping of stage keys, got " + v->node->describe());
+    defaults = v->node;
+  }
+  const Field stages = m.need("stages");
+  double recorded = 0.0;
+  for (const Field& item : read_list(stages, true)) {
+    const Node merged = merge(*defaults, *item.node);
+    const std::size_t index = spec.stages.size();
+    recorded += read_stage(Field{&merged, item.path}, index, &spec.stages.emplace_back());
+  }
+  if (!(recorded <= kMaxRecordedNumbers))
+    stages.fail("the run records " + fmt::format("{:.3g}", recorded) +
+                " numbers (sum over stages of steps x (2n + p + 2m + 2)), more than the limit "
+                "of 2e9");
+  return spec;
+}
+
+}  // namespace
+
+experiment::RunSpec load_string(const std::string& yaml, const std::string& source_name,
+                                const std::vector<std::string>& overrides) {
+  Node root = parse_document(yaml, source_name);
+  for (const auto& o : overrides) apply_override(root, o);
+  experiment::RunSpec spec = read_run(root, source_name);
+  spec.resolved_yaml = to_yaml(spec);
+  return spec;
+}
+
+experiment::RunSpec load_file(const std::string& path, const std::vector<std::string>& overrides) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec))
+    throw InputError(path + ": cannot open config file: " + std::strerror(EISDIR));
+  std::FILE* file = std::fopen(path.c_str(), "rb");
+  if (file == nullptr)
+    throw InputError(path + ": cannot open config file: " + std::strerror(errno));
+  std::string text;
+  char buffer[1 << 16];
+  std::size_t got = 0;
+  while ((got = std::fread(buffer, 1, sizeof buffer, file)) > 0) text.append(buffer, got);
+  const bool failed = std::ferror(file) != 0;
+  const int err = errno;
+  std::fclose(file);
+  if (failed) throw InputError(path + ": cannot read config file: " + std::strerror(err));
+  return load_string(text, path, overrides);
+}
+
+}  // namespace scl::config

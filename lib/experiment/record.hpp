@@ -15,6 +15,7 @@ struct KernelUpdate {
   double t{0.0};
   int status{0};        ///< agent::UpdateStatus as int
   double condition{0.0};
+  int rank{0};          ///< numerical rank of the regressor
   double gain_error{0.0};          ///< ‖K − K*‖_F / ‖K*‖_F after the update
   double closed_loop_radius{0.0};  ///< ρ of the true plant under the full gain
   Eigen::MatrixXd H;
@@ -53,7 +54,13 @@ struct StageRecord {
   Eigen::MatrixXd optimum_H, optimum_K;  ///< empty if the DARE failed
   Eigen::MatrixXd supervisor_K;          ///< m_s x (n+p)
   Eigen::MatrixXd initial_H;             ///< kernel at the start of the stage
+  Eigen::MatrixXd final_H, final_K;      ///< kernel and agent gain at the end
   std::vector<std::string> supervisor_input_names;
+  /// Kernel transfer into this stage: for each kernel signal, its index in the previous
+  /// stage's kernel, -1 for a new signal, -2 for a new agent input seeded from the supervisor's
+  /// gain row. Empty when nothing was transferred.
+  std::vector<int> transfer_source;
+  std::string transfer_note;
   std::uint64_t seed{0};
   StageMetrics metrics;
 };

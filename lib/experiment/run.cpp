@@ -1,1 +1,45 @@
-// placeholder
+#include "experiment/run.hpp"
+
+namespace scl::experiment {
+
+RunRecord run(const RunSpec& spec, const std::string& scl_version, const RunOptions& options) {
+  RunRecord out;
+  out.scl_version = scl_version;
+  out.seed = spec.seed;
+  out.config_name = spec.name;
+  out.config_yaml = spec.resolved_yaml;
+  Carry carry;
+  for (std::size_t i = 0; i < spec.stages.size(); ++i) {
+    StageContext ctx;
+    ctx.seed = spec.seed;
+    ctx.stage_index = static_cast<int>(i);
+    ctx.previous = i > 0 ? &carry : nullptr;
+    ctx.log = options.log;
+    ctx.stop = options.stop;
+    if (options.progress) {
+      const int stage = static_cast<int>(i);
+      ctx.progress = [&options, stage](std::int64_t done, std::int64_t total) {
+        options.progress(stage, done, total);
+      };
+      ctx.progress_every = 2000;
+    }
+    StageRecord rec = run_stage(spec.stages[i], ctx);
+    carry.H = rec.final_H;
+    carry.kernel_names = rec.kernel_names;
+    carry.supervisor_K = rec.supervisor_K;
+    carry.supervisor_input_names = rec.supervisor_input_names;
+    carry.X_names = rec.state_names;
+    carry.X_names.insert(carry.X_names.end(), rec.reference_names.begin(), rec.reference_names.end());
+    carry.plant = &spec.stages[i].plant;
+    const bool interrupted = options.stop != nullptr && options.stop->load();
+    if (options.on_stage) options.on_stage(static_cast<int>(i), rec);
+    out.stages.push_back(std::move(rec));
+    if (interrupted) {
+      out.complete = false;
+      break;
+    }
+  }
+  return out;
+}
+
+}  // namespace scl::experiment

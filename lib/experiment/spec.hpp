@@ -71,6 +71,10 @@ struct TransferSpec {
   bool enabled{true};                    ///< false: start from H0 regardless of the previous stage
   NewEntries new_entries{NewEntries::kIdentity};
   bool new_inputs_from_supervisor{false};
+  /// Map a force/torque kernel (inputs f_t tau_x tau_y tau_z) onto rotor speeds Omega1..4 of a
+  /// rotor-input quadrotor by the exact congruence H_Ω = diag(I, ξ)ᵀ H diag(I, ξ), which gives
+  /// K_Ω = ξ⁻¹ K (thesis Eq. 14; the authors' H_uu-only mapping is not exact).
+  bool map_rotor_speeds{false};
 };
 
 struct StageSpec {

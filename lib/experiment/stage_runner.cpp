@@ -1,1 +1,365 @@
-// placeholder
+#include "experiment/stage_runner.hpp"
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "agent/lqt_task.hpp"
+#include "agent/q_learner.hpp"
+#include "common/rng.hpp"
+#include "curriculum/kernel_transfer.hpp"
+#include "signal/excitation.hpp"
+#include "signal/reference.hpp"
+
+namespace scl::experiment {
+
+namespace {
+
+template <class... Ts>
+struct Overloaded : Ts... {
+  using Ts::operator()...;
+};
+template <class... Ts>
+Overloaded(Ts...) -> Overloaded<Ts...>;
+
+bool glob_match(const char* p, const char* s) {
+  if (*p == '\0') return *s == '\0';
+  if (*p == '*') return glob_match(p + 1, s) || (*s != '\0' && glob_match(p, s + 1));
+  if (*s == '\0') return false;
+  return (*p == '?' || *p == *s) && glob_match(p + 1, s + 1);
+}
+
+struct InitialSampler {
+  Eigen::VectorXd lower, upper;
+  void sample(Rng& rng, Eigen::Ref<Eigen::VectorXd> x) const {
+    for (Eigen::Index i = 0; i < x.size(); ++i)
+      x(i) = upper(i) > lower(i) ? rng.uniform(lower(i), upper(i)) : lower(i);
+  }
+};
+
+InitialSampler make_sampler(const std::vector<InitialRange>& ranges,
+                            const std::vector<std::string>& names) {
+  const auto n = static_cast<Eigen::Index>(names.size());
+  InitialSampler s{Eigen::VectorXd::Zero(n), Eigen::VectorXd::Zero(n)};
+  for (const auto& range : ranges)
+    for (const auto& pattern : range.states)
+      for (Eigen::Index i = 0; i < n; ++i)
+        if (glob_match(pattern.c_str(), names[static_cast<std::size_t>(i)].c_str())) {
+          s.lower(i) = range.lower;
+          s.upper(i) = range.upper;
+        }
+  return s;
+}
+
+}  // namespace
+
+Eigen::MatrixXd supervisor_gain(const SupervisorSpec& spec, const agent::LqtTask& task,
+                                std::string* note) {
+  const auto ms = static_cast<Eigen::Index>(task.supervisor_inputs.size());
+  Eigen::MatrixXd Ks = Eigen::MatrixXd::Zero(ms, task.n + task.p);
+  if (ms == 0) return Ks;
+  std::visit(Overloaded{
+                 [&](const NoSupervisor&) {},
+                 [&](const LqrSupervisor& s) {
+                   const Eigen::MatrixXd Q = signal::broadcast(s.Q, task.n, "supervisor.Q").asDiagonal();
+                   const Eigen::MatrixXd R = signal::broadcast(s.R, task.m, "supervisor.R").asDiagonal();
+                   const auto res = agent::supervisor_lqr(task, Q, R, &Ks);
+                   if (!res.ok()) *note += "supervisor LQR failed: " + res.message + "; ";
+                 },
+                 [&](const GainSupervisor& s) {
+                   if (s.K.rows() != ms || s.K.cols() != task.n + task.p)
+                     throw std::invalid_argument("supervisor gains have the wrong shape");
+                   Ks = s.K;
+                 },
+             },
+             spec);
+  return Ks;
+}
+
+Eigen::MatrixXd transferred_kernel(const TransferSpec& spec, const Carry& previous,
+                                   const std::vector<std::string>& kernel_names,
+                                   const std::vector<std::string>& agent_input_names,
+                                   StageRecord* rec) {
+  Eigen::MatrixXd H_prev = previous.H;
+  std::vector<std::string> prev_names = previous.kernel_names;
+  std::string note;
+  if (spec.map_rotor_speeds) {
+    const auto* quad = previous.plant ? std::get_if<QuadrotorSpec>(previous.plant) : nullptr;
+    if (quad == nullptr || quad->rotor_inputs)
+      throw std::invalid_argument("transfer.map_rotor_speeds needs a force/torque quadrotor stage before it");
+    const Eigen::Matrix4d xi = plant::rotor_mapping(quad->params);
+    const char* forces[4] = {"f_t", "tau_x", "tau_y", "tau_z"};
+    const auto d = static_cast<Eigen::Index>(prev_names.size());
+    Eigen::MatrixXd S = Eigen::MatrixXd::Identity(d, d);  // [X; u] = S [X; Ω]
+    std::vector<int> cols;
+    for (const char* f : forces) cols.push_back(plant::index_of(prev_names, f));
+    for (int c : cols)
+      if (c < 0) throw std::invalid_argument("transfer.map_rotor_speeds: the previous agent must drive f_t, tau_x, tau_y, tau_z");
+    for (int a = 0; a < 4; ++a)
+      for (int b = 0; b < 4; ++b) S(cols[static_cast<std::size_t>(a)], cols[static_cast<std::size_t>(b)]) = xi(a, b);
+    H_prev = S.transpose() * H_prev * S;
+    for (int a = 0; a < 4; ++a) prev_names[static_cast<std::size_t>(cols[static_cast<std::size_t>(a)])] = "Omega" + std::to_string(a + 1);
+    note += "kernel mapped to rotor speeds (H_Omega = S'HS, K_Omega = xi^-1 K); ";
+  }
+  auto tr = curriculum::transfer_kernel(H_prev, prev_names, kernel_names,
+                                        spec.new_entries == NewEntries::kIdentity);
+  rec->transfer_source = tr.source_index;
+  Eigen::MatrixXd H = tr.H;
+  int seeded = 0;
+  if (spec.new_inputs_from_supervisor) {
+    // A new agent input j that the supervisor drove: H_{u_j,X} = H_{u_j,u_j} K_s,j, so that
+    // K = H_uu⁻¹ H_uX starts with the supervisor's row (H_uu is diagonal in the new entries).
+    for (std::size_t z = 0; z < kernel_names.size(); ++z) {
+      if (tr.source_index[z] >= 0) continue;
+      const int sup_row = plant::index_of(previous.supervisor_input_names, kernel_names[z]);
+      const bool agent_input = plant::index_of(agent_input_names, kernel_names[z]) >= 0;
+      if (sup_row < 0 || !agent_input) continue;
+      const auto zi = static_cast<Eigen::Index>(z);
+      for (std::size_t c = 0; c < previous.X_names.size(); ++c) {
+        const int col = plant::index_of(kernel_names, previous.X_names[c]);
+        if (col < 0) continue;
+        const double v = H(zi, zi) * previous.supervisor_K(sup_row, static_cast<Eigen::Index>(c));
+        H(zi, col) = v;
+        H(col, zi) = v;
+      }
+      rec->transfer_source[z] = -2;
+      ++seeded;
+    }
+  }
+  note += fmt::format("kernel transfer copied {} entries ({} signals carried, {} new, {} dropped)",
+                      tr.copied_entries, tr.carried.size(), tr.added.size(), tr.dropped.size());
+  if (seeded > 0) note += fmt::format("; {} new agent inputs start from the supervisor's gain", seeded);
+  rec->transfer_note = note;
+  return H;
+}
+
+double gain_error(const Eigen::MatrixXd& K, const Eigen::MatrixXd& K_star) {
+  if (K_star.size() == 0 || K.rows() != K_star.rows() || K.cols() != K_star.cols())
+    return std::numeric_limits<double>::infinity();
+  const double ref = K_star.norm();
+  return ref > 0.0 ? (K - K_star).norm() / ref : (K - K_star).norm();
+}
+
+plant::LtiModel build_plant(const PlantSpec& spec, double dt) {
+  const plant::LtiModel model = std::visit(
+      Overloaded{
+          [](const plant::LtiParams& p) { return plant::make_lti(p); },
+          [](const plant::MsdParams& p) { return plant::mass_spring_damper(p); },
+          [](const QuadrotorSpec& q) {
+            return q.rotor_inputs ? plant::quadrotor_rotor_input(q.params) : plant::quadrotor(q.params);
+          },
+      },
+      spec);
+  return plant::discretise(model, dt);
+}
+
+StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
+  const auto wall_start = std::chrono::steady_clock::now();
+  StageRecord rec;
+  rec.name = spec.name;
+  rec.dt = spec.dt;
+  rec.seed = ctx.seed;
+
+  const plant::LtiModel model = build_plant(spec.plant, spec.dt);
+  const signal::Reference reference(spec.reference, spec.dt);
+  const agent::LqtTask task = agent::make_lqt_task(model, reference, spec.task);
+  const Eigen::Index n = task.n, p = task.p, m = task.m, ma = task.m_a(), nx = n + p;
+
+  rec.state_names = model.state_names;
+  rec.input_names = model.input_names;
+  rec.reference_names = reference.names();
+  for (int i : task.agent_inputs) rec.agent_input_names.push_back(model.input_names[i]);
+  for (int i : task.supervisor_inputs) rec.supervisor_input_names.push_back(model.input_names[i]);
+  rec.kernel_names = task.Z_names();
+  std::vector<Eigen::Index> tracking_rows;
+  for (std::size_t e = 0; e < spec.task.errors.size(); ++e)
+    if (!spec.task.errors[e].reference.empty()) {
+      tracking_rows.push_back(static_cast<Eigen::Index>(e));
+      rec.tracking_names.push_back(spec.task.errors[e].state + "-" + spec.task.errors[e].reference);
+    }
+
+  std::string& note = rec.metrics.note;
+  rec.supervisor_K = supervisor_gain(spec.supervisor, task, &note);
+  const agent::Optimum optimum = agent::lqt_optimum(task, rec.supervisor_K);
+  rec.metrics.optimum_ok = optimum.ok();
+  if (optimum.ok()) {
+    rec.optimum_H = optimum.H;
+    rec.optimum_K = optimum.K;
+  } else {
+    note += "no optimum for the true model: " + optimum.dare.message + "; ";
+  }
+
+  // Initial kernel: transferred by signal name, or H0.
+  const bool identity = spec.initial_kernel == NewEntries::kIdentity;
+  Eigen::MatrixXd H0 = Eigen::MatrixXd::Zero(nx + ma, nx + ma);
+  if (identity) H0.setIdentity();
+  if (ctx.previous != nullptr && spec.transfer.enabled) {
+    H0 = transferred_kernel(spec.transfer, *ctx.previous, rec.kernel_names, rec.agent_input_names, &rec);
+    if (ctx.log) ctx.log->info("stage {}: {}", ctx.stage_index, rec.transfer_note);
+  }
+  rec.initial_H = H0;
+  agent::QLearner learner(spec.learner, nx, ma, task.gamma, H0);
+
+  // Streams, each derived from (seed, stage, component).
+  const std::uint64_t seed = ctx.seed;
+  const int si = ctx.stage_index;
+  Rng init_rng(stream_seed(seed, si, Stream::kInitialState));
+  Rng phase_rng(stream_seed(seed, si, Stream::kReferencePhase));
+  const bool learning = spec.learner.learning;
+  auto excitation = signal::make_excitation(
+      learning ? spec.excitation : signal::ExcitationParams{signal::NoExcitation{}}, m, spec.dt,
+      stream_seed(seed, si, Stream::kExcitation));
+  signal::MeasurementNoise noise(signal::broadcast(spec.noise.mean, n, "noise.mean"),
+                                 signal::broadcast(spec.noise.std, n, "noise.std"),
+                                 stream_seed(seed, si, Stream::kMeasurementNoise));
+  signal::Saturation sat;
+  const double inf = std::numeric_limits<double>::infinity();
+  sat.lower = spec.bounds.lower.empty() ? Eigen::VectorXd::Constant(m, -inf)
+                                        : signal::broadcast(spec.bounds.lower, m, "bounds.lower");
+  sat.upper = spec.bounds.upper.empty() ? Eigen::VectorXd::Constant(m, inf)
+                                        : signal::broadcast(spec.bounds.upper, m, "bounds.upper");
+  const InitialSampler sampler = make_sampler(spec.initial_state, model.state_names);
+
+  std::vector<std::pair<int, std::pair<double, double>>> fss;
+  for (const auto& fb : spec.fatal_bounds)
+    fss.push_back({plant::index_of(model.state_names, fb.state), {fb.lower, fb.upper}});
+
+  const std::int64_t per_episode = spec.steps();
+  const std::int64_t total = per_episode * spec.episodes;
+  rec.t.resize(total);
+  rec.episode.resize(total);
+  rec.x.resize(total, n);
+  rec.x_meas.resize(total, n);
+  rec.r.resize(total, p);
+  rec.u.resize(total, m);
+  rec.u_agent.resize(total, m);
+  rec.cost.resize(total);
+  rec.safety_mode.assign(static_cast<std::size_t>(total), -1);
+  rec.updates.reserve(static_cast<std::size_t>(total / learner.epoch_length() + 1));
+
+  plant::Plant plant(model);
+  // Workspace, sized once: the step loop below does not allocate.
+  Eigen::VectorXd x0(n), y(nx), y_next(nx), r(p), r_next(p), u(m), e(m), u_a(ma), Ky(ma);
+  Eigen::VectorXd err(static_cast<Eigen::Index>(spec.task.errors.size()));
+  Eigen::VectorXd sq_err = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(tracking_rows.size()));
+  Eigen::MatrixXd K_full(m, nx);
+  const Eigen::MatrixXd& F = reference.F();
+  const Eigen::MatrixXd& Q1 = task.Q1;
+  const Eigen::MatrixXd& R = task.R;
+  const auto& agent_in = task.agent_inputs;
+  const auto& sup_in = task.supervisor_inputs;
+
+  auto record_update = [&](double t, const agent::UpdateOutcome& o) {
+    KernelUpdate up;
+    up.t = t;
+    up.status = static_cast<int>(o.status);
+    up.condition = o.condition;
+    up.rank = static_cast<int>(o.rank);
+    up.H = learner.H();
+    up.K = learner.K();
+    up.gain_error = optimum.ok() ? gain_error(learner.K(), optimum.K) : std::numeric_limits<double>::quiet_NaN();
+    up.closed_loop_radius = agent::closed_loop_radius(task, agent::full_gain(task, learner.K(), rec.supervisor_K));
+    if (o.updated()) {
+      ++rec.metrics.updates_accepted;
+    } else {
+      ++rec.metrics.updates_rejected;
+      if (ctx.log)
+        ctx.log->debug("stage {} t={:.2f}: epoch rejected: {} (condition {:.3g}); kernel kept",
+                       ctx.stage_index, t, agent::to_string(o.status), o.condition);
+    }
+    rec.updates.push_back(std::move(up));
+  };
+
+  std::int64_t k = 0;
+  bool stopped = false;
+  for (int ep = 0; ep < spec.episodes && !stopped; ++ep) {
+    sampler.sample(init_rng, x0);
+    plant.reset(x0);
+    r = reference.initial_state(phase_rng);
+    noise.apply(plant.state(), y.head(n));
+    y.tail(p) = r;
+    for (std::int64_t s = 0; s < per_episode; ++s, ++k) {
+      if (ctx.stop != nullptr && ctx.stop->load(std::memory_order_relaxed)) {
+        stopped = true;
+        break;
+      }
+      // Agent and supervisor propose u = -K y + e on their rows.
+      excitation->sample(e);
+      learner.act(y, Ky);
+      for (Eigen::Index i = 0; i < ma; ++i) u(agent_in[static_cast<std::size_t>(i)]) = Ky(i);
+      for (std::size_t i = 0; i < sup_in.size(); ++i)
+        u(sup_in[i]) = -rec.supervisor_K.row(static_cast<Eigen::Index>(i)).dot(y);
+      u += e;
+      rec.u_agent.row(k) = u.transpose();
+      sat.apply(u);
+      for (Eigen::Index i = 0; i < ma; ++i) u_a(i) = u(agent_in[static_cast<std::size_t>(i)]);
+      const double cost = y.dot(Q1 * y) + u_a.dot(R * u_a);
+
+      rec.t(k) = static_cast<double>(s) * spec.dt;
+      rec.episode(k) = ep;
+      rec.x.row(k) = plant.state().transpose();
+      rec.x_meas.row(k) = y.head(n).transpose();
+      rec.r.row(k) = r.transpose();
+      rec.u.row(k) = u.transpose();
+      rec.cost(k) = cost;
+      for (const auto& [idx, b] : fss) {
+        const double v = plant.state()(idx);
+        if (v <= b.first || v >= b.second) {
+          ++rec.metrics.fss_entries;
+          break;
+        }
+      }
+      err.noalias() = task.C1.leftCols(n) * plant.state();
+      err.noalias() += task.C1.rightCols(p) * r;
+      for (std::size_t j = 0; j < tracking_rows.size(); ++j) {
+        const double v = err(tracking_rows[j]);
+        sq_err(static_cast<Eigen::Index>(j)) += v * v;
+      }
+
+      plant.step(u);
+      r_next.noalias() = F * r;
+      r.swap(r_next);
+      noise.apply(plant.state(), y_next.head(n));
+      y_next.tail(p) = r;
+
+      const auto outcome = learner.observe(y, u_a, cost, y_next);
+      if (outcome.attempted()) record_update(static_cast<double>(s + 1) * spec.dt, outcome);
+      y.swap(y_next);
+
+      if (!plant.state().allFinite() || plant.state().cwiseAbs().maxCoeff() > ctx.divergence_limit) {
+        rec.metrics.diverged = true;
+        note += "state diverged at t=" + std::to_string(static_cast<double>(s + 1) * spec.dt) +
+                " s of episode " + std::to_string(ep) + "; stage ended early; ";
+        ++k;
+        stopped = true;
+        break;
+      }
+      if (ctx.progress && (k + 1) % ctx.progress_every == 0) ctx.progress(k + 1, total);
+    }
+  }
+  rec.steps = k;
+
+  // Metrics (SPEC §4, §9).
+  StageMetrics& mt = rec.metrics;
+  K_full = agent::full_gain(task, learner.K(), rec.supervisor_K);
+  mt.closed_loop_radius = agent::closed_loop_radius(task, K_full);
+  mt.stabilising = mt.closed_loop_radius < 1.0;
+  mt.gain_error = optimum.ok() ? gain_error(learner.K(), optimum.K) : std::numeric_limits<double>::quiet_NaN();
+  if (!tracking_rows.empty() && k > 0) {
+    mt.tracking_rmse_per_signal = (sq_err / static_cast<double>(k)).cwiseSqrt();
+    mt.tracking_rmse = std::sqrt(sq_err.sum() / static_cast<double>(k * static_cast<std::int64_t>(tracking_rows.size())));
+  } else {
+    mt.tracking_rmse_per_signal = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(tracking_rows.size()));
+    mt.tracking_rmse = std::numeric_limits<double>::quiet_NaN();
+  }
+  mt.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  rec.final_H = learner.H();
+  rec.final_K = learner.K();
+  return rec;
+}
+
+}  // namespace scl::experiment

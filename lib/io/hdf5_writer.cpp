@@ -1,1 +1,407 @@
-// placeholder
+#include "io/hdf5_writer.hpp"
+
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <filesystem>
+#include <initializer_list>
+#include <limits>
+#include <system_error>
+
+#include "common/error.hpp"
+#include "io/hdf5_handle.hpp"
+
+namespace scl::io {
+namespace {
+
+using detail::check;
+using detail::checked;
+using detail::Handle;
+using experiment::RowMatrix;
+using experiment::RunRecord;
+using experiment::StageRecord;
+
+static_assert(sizeof(int) == 4, "Eigen::VectorXi episodes are written as int32");
+
+/// An open group together with its path, for error messages.
+struct Group {
+  Handle handle;
+  std::string path;
+  hid_t id() const { return handle.get(); }
+  std::string child(const std::string& name) const {
+    return path == "/" ? "/" + name : path + "/" + name;
+  }
+};
+
+/// Creation state shared by every object of one file: property lists that switch object
+/// timestamps off (so the bytes depend on the record only) and the variable-length UTF-8 string
+/// type.
+class Writer {
+ public:
+  Writer()
+      : dcpl_(checked(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "create dataset property list")),
+        gcpl_(checked(H5Pcreate(H5P_GROUP_CREATE), H5Pclose, "create group property list")),
+        string_(checked(H5Tcopy(H5T_C_S1), H5Tclose, "create string type")) {
+    check(H5Pset_obj_track_times(dcpl_.get(), false), "disable dataset timestamps");
+    check(H5Pset_layout(dcpl_.get(), H5D_CONTIGUOUS), "set contiguous layout");
+    check(H5Pset_obj_track_times(gcpl_.get(), false), "disable group timestamps");
+    check(H5Tset_size(string_.get(), H5T_VARIABLE), "create string type");
+    check(H5Tset_cset(string_.get(), H5T_CSET_UTF8), "create string type");
+  }
+
+  Group group(const Group& parent, const std::string& name) const {
+    const std::string path = parent.child(name);
+    return Group{
+        checked(H5Gcreate2(parent.id(), name.c_str(), H5P_DEFAULT, gcpl_.get(), H5P_DEFAULT),
+                H5Gclose, path + ": create group"),
+        path};
+  }
+
+  /// Writes a dataset of shape `dims` from contiguous row-major `data`; with a zero extent
+  /// nothing is transferred and `data` may be null.
+  void dataset(const Group& parent, const std::string& name, hid_t file_type, hid_t mem_type,
+               std::initializer_list<hsize_t> dims, const void* data) const {
+    const std::string path = parent.child(name);
+    Handle space = checked(H5Screate_simple(static_cast<int>(dims.size()), dims.begin(), nullptr),
+                           H5Sclose, path + ": create dataspace");
+    Handle set = checked(H5Dcreate2(parent.id(), name.c_str(), file_type, space.get(), H5P_DEFAULT,
+                                    dcpl_.get(), H5P_DEFAULT),
+                         H5Dclose, path + ": create dataset");
+    hsize_t count = 1;
+    for (hsize_t d : dims) count *= d;
+    if (count > 0) {
+      check(H5Dwrite(set.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data),
+            path + ": write dataset");
+    }
+    check(set.close(), path + ": close dataset");
+  }
+
+  /// The first `rows` rows of a row-major time series.
+  void series(const Group& parent, const std::string& name, const RowMatrix& m,
+              std::int64_t rows) const {
+    dataset(parent, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+            {static_cast<hsize_t>(rows), static_cast<hsize_t>(m.cols())}, m.data());
+  }
+
+  /// A column-major Eigen matrix stored row-major, i.e. as written on paper.
+  void matrix(const Group& parent, const std::string& name, const Eigen::MatrixXd& m) const {
+    const RowMatrix row_major = m;
+    dataset(parent, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+            {static_cast<hsize_t>(m.rows()), static_cast<hsize_t>(m.cols())}, row_major.data());
+  }
+
+  void scalar_attr(hid_t obj, const std::string& where, const char* name, hid_t file_type,
+                   hid_t mem_type, const void* value) const {
+    const std::string what = fmt::format("{}: write attribute '{}'", where, name);
+    Handle space = checked(H5Screate(H5S_SCALAR), H5Sclose, what);
+    Handle attr = checked(H5Acreate2(obj, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT),
+                          H5Aclose, what);
+    check(H5Awrite(attr.get(), mem_type, value), what);
+    check(attr.close(), what);
+  }
+
+  void attr(const Group& g, const char* name, int value) const {
+    scalar_attr(g.id(), g.path, name, H5T_STD_I32LE, H5T_NATIVE_INT, &value);
+  }
+  void attr(const Group& g, const char* name, bool value) const { attr(g, name, value ? 1 : 0); }
+  void attr(const Group& g, const char* name, std::int64_t value) const {
+    scalar_attr(g.id(), g.path, name, H5T_STD_I64LE, H5T_NATIVE_INT64, &value);
+  }
+  void attr(const Group& g, const char* name, std::uint64_t value) const {
+    scalar_attr(g.id(), g.path, name, H5T_STD_U64LE, H5T_NATIVE_UINT64, &value);
+  }
+  void attr(const Group& g, const char* name, double value) const {
+    scalar_attr(g.id(), g.path, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, &value);
+  }
+  void attr(const Group& g, const char* name, const std::string& value) const {
+    const char* text = value.c_str();
+    scalar_attr(g.id(), g.path, name, string_.get(), string_.get(), &text);
+  }
+
+  /// A one-dimensional array of variable-length strings; an empty list has extent 0.
+  void attr(const Group& g, const char* name, const std::vector<std::string>& values) const {
+    const std::string what = fmt::format("{}: write attribute '{}'", g.path, name);
+    const hsize_t size = values.size();
+    Handle space = checked(H5Screate_simple(1, &size, nullptr), H5Sclose, what);
+    Handle attr =
+        checked(H5Acreate2(g.id(), name, string_.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT),
+                H5Aclose, what);
+    if (size > 0) {
+      std::vector<const char*> texts;
+      texts.reserve(values.size());
+      for (const std::string& v : values) texts.push_back(v.c_str());
+      check(H5Awrite(attr.get(), string_.get(), texts.data()), what);
+    }
+    check(attr.close(), what);
+  }
+
+ private:
+  Handle dcpl_;
+  Handle gcpl_;
+  Handle string_;
+};
+
+/// strerror text, thread-safe (the sweep writes from several threads).
+std::string error_text(int err) { return std::generic_category().message(err); }
+
+// ---------------------------------------------------------------------------------------------
+// Record consistency, checked before a file is created so that a bad record never leaves one.
+
+void require(bool ok, const std::string& path, const std::string& rule) {
+  if (!ok) throw RunError(fmt::format("{}: inconsistent record: {}", path, rule));
+}
+
+void validate_stage(const StageRecord& s, std::size_t i, const std::string& path) {
+  const std::string at = fmt::format("stages[{}]", i);
+  require(s.steps >= 0, path, fmt::format("{}.steps is {}, expected >= 0", at, s.steps));
+  const auto vector_ok = [&](const char* name, Eigen::Index size) {
+    require(
+        size >= s.steps, path,
+        fmt::format("{}.{} has {} entries, expected at least steps = {}", at, name, size, s.steps));
+  };
+  vector_ok("t", s.t.size());
+  vector_ok("episode", s.episode.size());
+  vector_ok("cost", s.cost.size());
+  if (!s.safety_mode.empty())
+    vector_ok("safety_mode", static_cast<Eigen::Index>(s.safety_mode.size()));
+  // A series without columns (p = 0, say) may be left unallocated.
+  const auto series_ok = [&](const char* name, const RowMatrix& m) {
+    require(m.cols() == 0 || m.rows() >= s.steps, path,
+            fmt::format("{}.{} has {} rows, expected at least steps = {}", at, name, m.rows(),
+                        s.steps));
+  };
+  series_ok("x", s.x);
+  series_ok("x_meas", s.x_meas);
+  series_ok("r", s.r);
+  series_ok("u", s.u);
+  series_ok("u_agent", s.u_agent);
+  for (std::size_t k = 1; k < s.updates.size(); ++k) {
+    const auto& first = s.updates.front();
+    const auto& u = s.updates[k];
+    require(u.H.rows() == first.H.rows() && u.H.cols() == first.H.cols(), path,
+            fmt::format("{}.updates[{}].H is {}x{}, expected {}x{} as updates[0]", at, k,
+                        u.H.rows(), u.H.cols(), first.H.rows(), first.H.cols()));
+    require(u.K.rows() == first.K.rows() && u.K.cols() == first.K.cols(), path,
+            fmt::format("{}.updates[{}].K is {}x{}, expected {}x{} as updates[0]", at, k,
+                        u.K.rows(), u.K.cols(), first.K.rows(), first.K.cols()));
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+
+void write_kernel_updates(const Writer& w, const Group& stage, const StageRecord& s) {
+  const Group g = w.group(stage, "kernel");
+  const std::size_t count = s.updates.size();
+  const auto U = static_cast<hsize_t>(count);
+  // Without updates the shapes still say what a kernel of this stage is: d x d and
+  // m_a x (n+p).
+  Eigen::Index h_rows = s.initial_H.rows() > 0 ? s.initial_H.rows()
+                                               : static_cast<Eigen::Index>(s.kernel_names.size());
+  Eigen::Index h_cols = h_rows;
+  Eigen::Index k_rows = s.u_agent.cols();
+  Eigen::Index k_cols = s.x.cols() + s.r.cols();
+  if (count > 0) {
+    h_rows = s.updates.front().H.rows();
+    h_cols = s.updates.front().H.cols();
+    k_rows = s.updates.front().K.rows();
+    k_cols = s.updates.front().K.cols();
+  }
+
+  std::vector<double> t(count), condition(count), gain_error(count), radius(count);
+  std::vector<std::int32_t> status(count), rank(count);
+  std::vector<double> H(count * h_rows * h_cols), K(count * k_rows * k_cols);
+  for (std::size_t k = 0; k < count; ++k) {
+    const auto& u = s.updates[k];
+    t[k] = u.t;
+    status[k] = u.status;
+    rank[k] = u.rank;
+    condition[k] = u.condition;
+    gain_error[k] = u.gain_error;
+    radius[k] = u.closed_loop_radius;
+    Eigen::Map<RowMatrix>(H.data() + k * h_rows * h_cols, h_rows, h_cols) = u.H;
+    Eigen::Map<RowMatrix>(K.data() + k * k_rows * k_cols, k_rows, k_cols) = u.K;
+  }
+  w.dataset(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, t.data());
+  w.dataset(g, "H", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+            {U, static_cast<hsize_t>(h_rows), static_cast<hsize_t>(h_cols)}, H.data());
+  w.dataset(g, "K", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+            {U, static_cast<hsize_t>(k_rows), static_cast<hsize_t>(k_cols)}, K.data());
+  w.dataset(g, "status", H5T_STD_I32LE, H5T_NATIVE_INT32, {U}, status.data());
+  w.dataset(g, "condition", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, condition.data());
+  w.dataset(g, "rank", H5T_STD_I32LE, H5T_NATIVE_INT32, {U}, rank.data());
+  w.dataset(g, "gain_error", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, gain_error.data());
+  w.dataset(g, "closed_loop_radius", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, radius.data());
+}
+
+void write_stage(const Writer& w, const Group& stages, std::size_t i, const StageRecord& s) {
+  const Group g = w.group(stages, std::to_string(i));
+  w.attr(g, "name", s.name);
+  w.attr(g, "state_names", s.state_names);
+  w.attr(g, "input_names", s.input_names);
+  w.attr(g, "reference_names", s.reference_names);
+  w.attr(g, "agent_input_names", s.agent_input_names);
+  w.attr(g, "kernel_names", s.kernel_names);
+  w.attr(g, "tracking_names", s.tracking_names);
+  w.attr(g, "supervisor_input_names", s.supervisor_input_names);
+  w.attr(g, "dt", s.dt);
+  w.attr(g, "seed", s.seed);
+  w.attr(g, "steps", s.steps);
+
+  const experiment::StageMetrics& m = s.metrics;
+  w.attr(g, "stabilising", m.stabilising);
+  w.attr(g, "gain_error", m.gain_error);
+  w.attr(g, "fss_entries", m.fss_entries);
+  w.attr(g, "interventions", m.interventions);
+  w.attr(g, "tracking_rmse", m.tracking_rmse);
+  w.attr(g, "wall_seconds", m.wall_seconds);
+  w.attr(g, "closed_loop_radius", m.closed_loop_radius);
+  w.attr(g, "updates_accepted", m.updates_accepted);
+  w.attr(g, "updates_rejected", m.updates_rejected);
+  w.attr(g, "optimum_ok", m.optimum_ok);
+  w.attr(g, "diverged", m.diverged);
+  w.attr(g, "note", m.note);
+
+  const auto N = static_cast<hsize_t>(s.steps);
+  w.dataset(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N}, s.t.data());
+  w.dataset(g, "episode", H5T_STD_I32LE, H5T_NATIVE_INT, {N}, s.episode.data());
+  w.series(g, "x", s.x, s.steps);
+  w.series(g, "x_meas", s.x_meas, s.steps);
+  w.series(g, "r", s.r, s.steps);
+  w.series(g, "u", s.u, s.steps);
+  w.series(g, "u_agent", s.u_agent, s.steps);
+  w.dataset(g, "cost", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N}, s.cost.data());
+
+  write_kernel_updates(w, g, s);
+  w.matrix(g, "initial_H", s.initial_H);
+  {
+    const Group transfer = w.group(g, "transfer");
+    w.attr(transfer, "note", s.transfer_note);
+    w.dataset(transfer, "source_index", H5T_STD_I32LE, H5T_NATIVE_INT32,
+              {static_cast<hsize_t>(s.transfer_source.size())}, s.transfer_source.data());
+  }
+  w.matrix(g, "final_H", s.final_H);
+  w.matrix(g, "final_K", s.final_K);
+  {
+    const Group optimum = w.group(g, "optimum");
+    w.matrix(optimum, "K", s.optimum_K);
+    w.matrix(optimum, "H", s.optimum_H);
+  }
+  {
+    const Group supervisor = w.group(g, "supervisor");
+    if (s.supervisor_K.rows() == 0) {
+      // No supervisor: keep the column count n+p so readers can still stack the matrix.
+      const auto cols = static_cast<hsize_t>(s.x.cols() + s.r.cols());
+      w.dataset(supervisor, "K", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {0, cols}, nullptr);
+    } else {
+      w.matrix(supervisor, "K", s.supervisor_K);
+    }
+  }
+  {
+    const Group metrics = w.group(g, "metrics");
+    const auto& rmse = m.tracking_rmse_per_signal;
+    w.dataset(metrics, "tracking_rmse", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+              {static_cast<hsize_t>(rmse.size())}, rmse.data());
+  }
+  {
+    const Group safety = w.group(g, "safety");
+    const std::vector<std::int8_t> inactive(s.safety_mode.empty() ? N : 0, std::int8_t{-1});
+    const std::int8_t* mode = s.safety_mode.empty() ? inactive.data() : s.safety_mode.data();
+    w.dataset(safety, "mode", H5T_STD_I8LE, H5T_NATIVE_INT8, {N}, mode);
+    // Placeholders until the safety filter exists: N x 0 keeps the rank readers expect.
+    w.dataset(safety, "sss_lower", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N, 0}, nullptr);
+    w.dataset(safety, "sss_upper", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N, 0}, nullptr);
+  }
+  {
+    const Group sysid = w.group(g, "sysid");
+    w.dataset(sysid, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {0}, nullptr);
+    w.dataset(sysid, "estimate", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {0, 0, 0}, nullptr);
+    w.dataset(sysid, "bound", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {0, 0, 0}, nullptr);
+  }
+}
+
+/// Writes the whole file at `file_path`; every handle is closed when this returns or throws.
+/// `created` is set once the file exists, so that only a file of ours is ever removed.
+void write_file(const RunRecord& run, const std::string& file_path, bool& created) {
+  const Writer w;
+  Handle fcpl = checked(H5Pcreate(H5P_FILE_CREATE), H5Pclose, "create file creation property list");
+  check(H5Pset_obj_track_times(fcpl.get(), false), "disable root group timestamps");
+  Handle fapl = checked(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "create file access property list");
+  check(H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG), "set file close degree");
+  Handle file = checked(H5Fcreate(file_path.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()),
+                        H5Fclose, "create file");
+  created = true;
+  {
+    const Group root{checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"),
+                     "/"};
+    w.attr(root, "scl_version", run.scl_version);
+    w.attr(root, "seed", run.seed);
+    w.attr(root, "config", run.config_yaml);
+    w.attr(root, "config_name", run.config_name);
+    w.attr(root, "complete", run.complete);
+    w.attr(root, "stage_count", static_cast<int>(run.stages.size()));
+    const Group stages = w.group(root, "stages");
+    for (std::size_t i = 0; i < run.stages.size(); ++i) write_stage(w, stages, i, run.stages[i]);
+  }
+  // Closing flushes; a full disk shows up here.
+  check(file.close(), "close file");
+}
+
+}  // namespace
+
+void write_hdf5(const RunRecord& run, const std::string& path) {
+  require(run.stages.size() <= static_cast<std::size_t>(std::numeric_limits<int>::max()), path,
+          "too many stages");
+  for (std::size_t i = 0; i < run.stages.size(); ++i) validate_stage(run.stages[i], i, path);
+
+  const std::string tmp = fmt::format("{}.tmp.{}", path, ::getpid());
+  // Remove only what this call made: a failed H5Fcreate may leave a partial file behind, but
+  // something already at `tmp` (not a file HDF5 can truncate, say) is not ours.
+  std::error_code ec;
+  const bool existed = std::filesystem::exists(tmp, ec);
+  bool created = false;
+  const auto clean_up = [&] {
+    if (created || !existed) std::remove(tmp.c_str());
+  };
+  // Held through the rename, so two writers of one path (same temporary) cannot interleave.
+  const std::lock_guard<std::mutex> lock(detail::library_mutex());
+  try {
+    const detail::SilenceErrors silence;
+    write_file(run, tmp, created);
+  } catch (const detail::Hdf5Error& e) {
+    clean_up();
+    throw RunError(fmt::format("{}: cannot write result: {}", path, e.what()));
+  } catch (...) {
+    clean_up();
+    throw;
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    const int err = errno;
+    std::remove(tmp.c_str());
+    throw RunError(
+        fmt::format("{}: cannot write result: rename from {}: {}", path, tmp, error_text(err)));
+  }
+}
+
+void ensure_writable(const std::string& path) {
+  namespace fs = std::filesystem;
+  fs::path dir = fs::path(path).parent_path();
+  if (dir.empty()) dir = ".";
+  const auto fail = [&](int err) {
+    throw InputError(
+        fmt::format("{}: output directory cannot be written: {}", dir.string(), error_text(err)));
+  };
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) fail(ec.value());
+  if (!fs::is_directory(dir, ec)) fail(ENOTDIR);
+  const std::string probe = (dir / fmt::format(".scl-probe.{}", ::getpid())).string();
+  const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  if (fd < 0) fail(errno);
+  ::close(fd);
+  ::unlink(probe.c_str());
+}
+
+}  // namespace scl::io

@@ -55,7 +55,10 @@ class Multisine final : public Excitation {
     for (Eigen::Index i = 0; i < m; ++i) {
       const double a = amp(i) / std::sqrt(static_cast<double>(tones));
       for (Eigen::Index j = 0; j < tones; ++j) {
-        const double f = rng.uniform(p.f_lo, p.f_hi);
+        // Stratified: tone j in the central half of the j-th of `tones` equal sub-bands, so
+        // tones are at least (f_hi - f_lo)/(2 tones) apart and never beat slowly.
+        const double width = (p.f_hi - p.f_lo) / static_cast<double>(tones);
+        const double f = p.f_lo + width * (static_cast<double>(j) + 0.25 + 0.5 * rng.uniform());
         const double phase = rng.uniform(0.0, 2.0 * M_PI);
         const double w = 2.0 * M_PI * f * dt;
         re_(i, j) = a * std::cos(phase);

@@ -19,8 +19,8 @@ struct GaussianExcitation {
   std::vector<double> std{1.0};
 };
 
-/// Band-limited multisine: `tones` sinusoids per input with frequencies uniform in
-/// [f_lo, f_hi] Hz and uniform random phases; each tone has amplitude amplitude/sqrt(tones) so
+/// Band-limited multisine: `tones` sinusoids per input with frequencies stratified in
+/// [f_lo, f_hi] Hz (one per equal sub-band) and uniform random phases; each tone has amplitude amplitude/sqrt(tones) so
 /// the signal's RMS is amplitude/sqrt(2), that of a single sinusoid of that amplitude.
 /// f_hi must be below the Nyquist frequency 1/(2 dt).
 struct MultisineExcitation {

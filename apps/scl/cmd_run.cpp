@@ -1,0 +1,67 @@
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include <filesystem>
+
+#include "commands.hpp"
+#include "common.hpp"
+#include "common/error.hpp"
+#include "experiment/run.hpp"
+#include "io/hdf5_writer.hpp"
+#include "scl/version.hpp"
+
+namespace scl::app {
+
+namespace {
+
+struct RunArgs {
+  std::string config;
+  std::optional<std::uint64_t> seed;
+  std::string out;
+  std::vector<std::string> sets;
+};
+
+int run_command(const RunArgs& args, const Globals& globals) {
+  spdlog::set_level(globals.quiet ? spdlog::level::err : spdlog::level::info);
+  const experiment::RunSpec spec = load_spec(args.config, args.sets, args.seed);
+  const std::string out = args.out.empty() ? default_output_path(spec) : args.out;
+  io::ensure_writable(out);  // fail before the run, not after it
+
+  install_signal_handlers();
+  Progress progress(!globals.quiet);
+  experiment::RunOptions opts;
+  opts.log = spdlog::default_logger_raw();
+  opts.stop = &stop_flag();
+  opts.progress = [&](int stage, std::int64_t done, std::int64_t total) {
+    progress.update(stage, done, total, spec.stages[static_cast<std::size_t>(stage)].dt);
+  };
+  opts.on_stage = [&](int i, const experiment::StageRecord& rec) {
+    progress.finish();
+    if (!globals.quiet) fmt::print(stderr, "{}\n", stage_summary(i, rec));
+  };
+  const experiment::RunRecord record = experiment::run(spec, kVersion, opts);
+  io::write_hdf5(record, out);
+  if (!record.complete) {
+    fmt::print(stderr, "scl: interrupted; partial result (marked incomplete) written to {}\n", out);
+    return kInterrupted;
+  }
+  if (!globals.quiet) fmt::print(stderr, "scl: wrote {}\n", out);
+  return kOk;
+}
+
+}  // namespace
+
+void add_run_command(CLI::App& app, Globals& globals) {
+  auto args = std::make_shared<RunArgs>();
+  CLI::App* cmd = app.add_subcommand("run", "run an experiment (default: the built-in default experiment)");
+  cmd->add_option("config", args->config,
+                  "config file, or a built-in name such as msd/one_mass (default: the default experiment)");
+  cmd->add_option("--seed", args->seed, "seed (overrides the config's)");
+  cmd->add_option("--out", args->out, "result file (default results/<config name>/<UTC time>-seed<N>.h5)");
+  cmd->add_option("--set", args->sets, "override a config value: yaml.path=value (repeatable)");
+  cmd->callback([args, &globals]() { globals.exit_code = run_command(*args, globals); });
+}
+
+int run_default(const Globals& globals) { return run_command(RunArgs{}, globals); }
+
+}  // namespace scl::app

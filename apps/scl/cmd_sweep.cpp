@@ -1,0 +1,140 @@
+// Local Monte Carlo sweep: runs seeds first_seed .. first_seed+runs-1 on a pool of threads, one
+// HDF5 per run and a summary.csv with one row per run and stage. Each run is independent and
+// seeded only by its own seed, so results do not depend on --jobs.
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include <unistd.h>
+
+#include <atomic>
+#include <filesystem>
+#include <fstream>
+#include <mutex>
+#include <thread>
+
+#include "commands.hpp"
+#include "common.hpp"
+#include "common/error.hpp"
+#include "config/loader.hpp"
+#include "experiment/run.hpp"
+#include "io/hdf5_writer.hpp"
+#include "scl/version.hpp"
+
+namespace scl::app {
+
+namespace {
+
+struct SweepArgs {
+  std::string config;
+  int runs{0};
+  std::uint64_t first_seed{1};
+  int jobs{0};
+  std::string out;
+  std::vector<std::string> sets;
+};
+
+struct RunRow {
+  std::uint64_t seed{0};
+  bool ok{false};
+  std::string error;
+  std::vector<experiment::StageMetrics> stages;
+};
+
+int sweep_command(const SweepArgs& args, const Globals& globals) {
+  spdlog::set_level(globals.quiet ? spdlog::level::err : spdlog::level::warn);
+  if (args.runs < 1) throw InputError("--runs: expected a positive number of runs");
+  const experiment::RunSpec base = load_spec(args.config, args.sets, std::nullopt);
+  const std::filesystem::path dir(args.out);
+  io::ensure_writable((dir / "summary.csv").string());
+  const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
+  const int jobs = std::max(1, std::min(args.jobs > 0 ? args.jobs : static_cast<int>(hw), args.runs));
+
+  install_signal_handlers();
+  std::vector<RunRow> rows(static_cast<std::size_t>(args.runs));
+  std::atomic<int> next{0};
+  std::atomic<int> done{0};
+  std::mutex print_mutex;
+  auto worker = [&]() {
+    for (int i = next++; i < args.runs; i = next++) {
+      if (stop_flag().load()) return;
+      RunRow& row = rows[static_cast<std::size_t>(i)];
+      row.seed = args.first_seed + static_cast<std::uint64_t>(i);
+      try {
+        experiment::RunSpec spec = base;
+        spec.seed = row.seed;
+        spec.resolved_yaml = config::to_yaml(spec);
+        experiment::RunOptions opts;
+        opts.stop = &stop_flag();
+        const auto record = experiment::run(spec, kVersion, opts);
+        if (!record.complete) return;  // interrupted: no file for this run
+        const auto file = dir / fmt::format("{}-seed{}.h5", spec.name, row.seed);
+        io::write_hdf5(record, file.string());
+        for (const auto& st : record.stages) row.stages.push_back(st.metrics);
+        row.ok = true;
+      } catch (const std::exception& e) {
+        row.error = e.what();
+        std::lock_guard<std::mutex> lock(print_mutex);
+        fmt::print(stderr, "scl sweep: run seed {} failed: {}\n", row.seed, e.what());
+      }
+      const int d = ++done;
+      if (!globals.quiet && isatty(2)) {
+        std::lock_guard<std::mutex> lock(print_mutex);
+        fmt::print(stderr, "\r  {}/{} runs", d, args.runs);
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int j = 0; j < jobs; ++j) pool.emplace_back(worker);
+  for (auto& t : pool) t.join();
+  if (!globals.quiet && isatty(2)) fmt::print(stderr, "\n");
+
+  // summary.csv: complete or absent, like every result file.
+  const auto summary = dir / "summary.csv";
+  const auto tmp = dir / fmt::format("summary.csv.tmp.{}", ::getpid());
+  int failures = 0;
+  {
+    std::ofstream csv(tmp);
+    csv << "seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds\n";
+    for (const auto& row : rows) {
+      if (!row.ok) {
+        ++failures;
+        continue;
+      }
+      for (std::size_t s = 0; s < row.stages.size(); ++s) {
+        const auto& m = row.stages[s];
+        csv << fmt::format("{},{},{},{:.10g},{},{:.10g},{:.6f}\n", row.seed, s, m.stabilising ? 1 : 0,
+                           m.gain_error, m.fss_entries, m.tracking_rmse, m.wall_seconds);
+      }
+    }
+    if (!csv.good()) throw RunError("cannot write " + tmp.string());
+  }
+  std::filesystem::rename(tmp, summary);
+  // Stabilising rate after the last stage, for the log.
+  int stab = 0, complete = 0;
+  for (const auto& row : rows)
+    if (row.ok && !row.stages.empty()) {
+      ++complete;
+      stab += row.stages.back().stabilising ? 1 : 0;
+    }
+  if (!globals.quiet)
+    fmt::print(stderr, "scl sweep: {} runs ({} failed), stabilising after the last stage: {}/{}; wrote {}\n",
+               args.runs, failures, stab, complete, summary.string());
+  if (stop_flag().load()) return kInterrupted;
+  return failures > 0 ? kRunFailure : kOk;
+}
+
+}  // namespace
+
+void add_sweep_command(CLI::App& app, Globals& globals) {
+  auto args = std::make_shared<SweepArgs>();
+  CLI::App* cmd = app.add_subcommand("sweep", "Monte Carlo sweep over seeds, in parallel on this machine");
+  cmd->add_option("config", args->config, "config file or built-in name")->required();
+  cmd->add_option("--runs", args->runs, "number of runs (seeds first-seed ...)")->required();
+  cmd->add_option("--first-seed", args->first_seed, "first seed (default 1)");
+  cmd->add_option("--jobs", args->jobs, "parallel runs (default: number of cores)");
+  cmd->add_option("--out", args->out, "output directory")->required();
+  cmd->add_option("--set", args->sets, "override a config value: yaml.path=value (repeatable)");
+  cmd->callback([args, &globals]() { globals.exit_code = sweep_command(*args, globals); });
+}
+
+}  // namespace scl::app

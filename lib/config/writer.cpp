@@ -1,0 +1,231 @@
+// to_yaml: the resolved RunSpec in the schema of docs/config-reference.md.
+#include <cctype>
+#include <cmath>
+#include <cstdio>
+#include <variant>
+
+#include "config/fields.hpp"
+#include "config/loader.hpp"
+
+namespace scl::config {
+namespace {
+
+std::string num(double v) {
+  if (std::isnan(v)) return ".nan";  // loads back as an error, never as a silent value
+  if (std::isinf(v)) return v > 0 ? ".inf" : "-.inf";
+  return format_number(v);
+}
+
+/// A plain scalar when that reads back as the same string, else double-quoted.
+std::string str(const std::string& s) {
+  static const char* const kReserved[] = {"true", "false", "null", "yes", "no",
+                                          "on",   "off",   "y",    "n",   "~"};
+  bool plain = !s.empty() && (std::isalpha(static_cast<unsigned char>(s[0])) || s[0] == '_');
+  for (char c : s)
+    plain = plain && (std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '.' ||
+                      c == '-' || c == '/');
+  std::string l;
+  for (char c : s) l += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  for (const char* r : kReserved) plain = plain && l != r;
+  if (plain) return s;
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += c;
+    } else if (static_cast<unsigned char>(c) < 0x20) {
+      char esc[8];
+      std::snprintf(esc, sizeof esc, "\\x%02x", static_cast<unsigned>(c));
+      out += esc;
+    } else {
+      out += c;
+    }
+  }
+  return out + "\"";
+}
+
+std::string flow(const std::vector<double>& v) {
+  std::string out;
+  for (double x : v) out += (out.empty() ? "" : ", ") + num(x);
+  return "[" + out + "]";
+}
+
+std::string flow(const std::vector<std::string>& v) {
+  std::string out;
+  for (const auto& x : v) out += (out.empty() ? "" : ", ") + str(x);
+  return "[" + out + "]";
+}
+
+std::string flow(const Eigen::MatrixXd& M) {
+  std::string out;
+  for (Eigen::Index i = 0; i < M.rows(); ++i) {
+    std::vector<double> row;
+    for (Eigen::Index j = 0; j < M.cols(); ++j) row.push_back(M(i, j));
+    out += (i == 0 ? "" : ", ") + flow(row);
+  }
+  return "[" + out + "]";
+}
+
+std::string yes_no(bool b) { return b ? "true" : "false"; }
+std::string kernel(experiment::NewEntries e) {
+  return e == experiment::NewEntries::kIdentity ? "identity" : "zero";
+}
+
+/// Appends "key: value" lines at one indentation.
+class Block {
+ public:
+  Block(std::string* out, int indent) : out_(out), indent_(indent) {}
+  Block& add(const std::string& key, const std::string& value) {
+    *out_ += std::string(static_cast<std::size_t>(indent_), ' ') + key + ":" +
+             (value.empty() ? "" : " " + value) + "\n";
+    return *this;
+  }
+  /// "key:" followed by a nested block.
+  Block nested(const std::string& key) {
+    add(key, "");
+    return Block(out_, indent_ + 2);
+  }
+  /// "key: []" when `count` is 0, else "key:" followed by a nested block for the items.
+  Block list(const std::string& key, std::size_t count) {
+    add(key, count == 0 ? "[]" : "");
+    return Block(out_, indent_ + 2);
+  }
+  /// "- " list item lines of flow text.
+  Block& item(const std::string& text) {
+    *out_ += std::string(static_cast<std::size_t>(indent_), ' ') + "- " + text + "\n";
+    return *this;
+  }
+
+ private:
+  std::string* out_;
+  int indent_;
+};
+
+void write_plant(Block b, const experiment::PlantSpec& plant) {
+  if (const auto* msd = std::get_if<plant::MsdParams>(&plant)) {
+    b.add("type", "mass_spring_damper");
+    Block masses = b.nested("masses");
+    for (const auto& m : msd->masses)
+      masses.item("{name: " + str(m.name) + ", m: " + num(m.m) + ", k: " + num(m.k) +
+                  ", c: " + num(m.c) + "}");
+  } else if (const auto* lti = std::get_if<plant::LtiParams>(&plant)) {
+    const auto names = [](std::vector<std::string> v, const char* prefix, Eigen::Index count) {
+      if (v.empty())
+        for (Eigen::Index i = 0; i < count; ++i) v.push_back(prefix + std::to_string(i));
+      return v;
+    };
+    b.add("type", "lti")
+        .add("A", flow(lti->A))
+        .add("B", flow(lti->B))
+        .add("discrete", yes_no(lti->discrete))
+        .add("states", flow(names(lti->state_names, "x", lti->A.rows())))
+        .add("inputs", flow(names(lti->input_names, "u", lti->B.cols())));
+  } else {
+    const auto& q = std::get<experiment::QuadrotorSpec>(plant);
+    const plant::QuadrotorParams& p = q.params;
+    b.add("type", "quadrotor")
+        .add("reduced", yes_no(p.reduced))
+        .add("rotor_inputs", yes_no(q.rotor_inputs))
+        .add("Ixx", num(p.Ixx))
+        .add("Iyy", num(p.Iyy))
+        .add("Izz", num(p.Izz))
+        .add("mass", num(p.mass))
+        .add("g", num(p.g))
+        .add("arm_length", num(p.arm_length))
+        .add("arm_angle_deg", num(p.arm_angle_deg))
+        .add("b", num(p.b))
+        .add("d", num(p.d));
+  }
+}
+
+std::string excitation_flow(const signal::ExcitationParams& e) {
+  if (std::holds_alternative<signal::NoExcitation>(e)) return "{type: none}";
+  if (const auto* g = std::get_if<signal::GaussianExcitation>(&e))
+    return "{type: gaussian, mean: " + flow(g->mean) + ", std: " + flow(g->std) + "}";
+  const auto& m = std::get<signal::MultisineExcitation>(e);
+  return "{type: multisine, amplitude: " + flow(m.amplitude) + ", f_lo: " + num(m.f_lo) +
+         ", f_hi: " + num(m.f_hi) + ", tones: " + std::to_string(m.tones) + "}";
+}
+
+std::string supervisor_flow(const experiment::SupervisorSpec& s) {
+  if (const auto* lqr = std::get_if<experiment::LqrSupervisor>(&s))
+    return "{type: lqr, Q: " + flow(lqr->Q) + ", R: " + flow(lqr->R) + "}";
+  if (const auto* g = std::get_if<experiment::GainSupervisor>(&s))
+    return "{type: gains, K: " + flow(g->K) + "}";
+  return "{type: none}";
+}
+
+void write_stage(Block b, const experiment::StageSpec& s) {
+  b.add("name", str(s.name))
+      .add("dt", num(s.dt))
+      .add("duration", num(s.duration))
+      .add("episodes", std::to_string(s.episodes));
+  write_plant(b.nested("plant"), s.plant);
+
+  Block ref = b.list("reference", s.reference.sinusoids.size());
+  for (const auto& r : s.reference.sinusoids) {
+    const std::string phase =
+        r.phase_lo == r.phase_hi ? num(r.phase_lo) : flow(std::vector{r.phase_lo, r.phase_hi});
+    ref.item("{name: " + str(r.name) + ", amplitude: " + num(r.amplitude) +
+             ", frequency: " + num(r.omega) + ", unit: rad/s, phase: " + phase + "}");
+  }
+
+  b.nested("agent")
+      .add("inputs", flow(s.task.agent_inputs))
+      .add("algorithm", s.learner.algorithm == agent::Algorithm::kValueIteration ? "vi" : "pi")
+      .add("discount", num(s.task.discount))
+      .add("sample_factor", num(s.learner.sample_factor))
+      .add("max_condition", num(s.learner.max_condition))
+      .add("learning", yes_no(s.learner.learning))
+      .add("initial_kernel", kernel(s.initial_kernel));
+
+  Block task = b.nested("task");
+  Block errors = task.nested("errors");
+  for (const auto& e : s.task.errors)
+    errors.item("{state: " + str(e.state) +
+                (e.reference.empty() ? "" : ", reference: " + str(e.reference)) +
+                ", weight: " + num(e.weight) + "}");
+  task.add("input_weight", flow(s.task.input_weight));
+
+  b.add("excitation", excitation_flow(s.excitation))
+      .add("noise", "{mean: " + flow(s.noise.mean) + ", std: " + flow(s.noise.std) + "}")
+      .add("bounds",
+           s.bounds.lower.empty() && s.bounds.upper.empty()
+               ? "{}"
+               : "{lower: " + flow(s.bounds.lower) + ", upper: " + flow(s.bounds.upper) + "}");
+
+  Block init = b.list("initial_state", s.initial_state.size());
+  for (const auto& r : s.initial_state)
+    init.item("{states: " + flow(r.states) + ", range: " + flow(std::vector{r.lower, r.upper}) +
+              "}");
+
+  b.add("supervisor", supervisor_flow(s.supervisor));
+
+  Block fatal = b.list("fatal_bounds", s.fatal_bounds.size());
+  for (const auto& f : s.fatal_bounds)
+    fatal.item("{state: " + str(f.state) + ", range: " + flow(std::vector{f.lower, f.upper}) + "}");
+
+  b.add("transfer",
+        "{enabled: " + yes_no(s.transfer.enabled) +
+            ", new_entries: " + kernel(s.transfer.new_entries) +
+            ", new_inputs_from_supervisor: " + yes_no(s.transfer.new_inputs_from_supervisor) + "}");
+}
+
+}  // namespace
+
+std::string to_yaml(const experiment::RunSpec& spec) {
+  std::string out;
+  Block top(&out, 0);
+  top.add("name", str(spec.name)).add("seed", std::to_string(spec.seed));
+  top.list("stages", spec.stages.size());
+  for (const auto& s : spec.stages) {
+    // "- " then the stage's keys indented under it.
+    std::string stage;
+    write_stage(Block(&stage, 4), s);
+    stage.replace(0, 4, "  - ");
+    out += stage;
+  }
+  return out;
+}
+
+}  // namespace scl::config

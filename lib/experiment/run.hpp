@@ -1,0 +1,25 @@
+#pragma once
+#include <atomic>
+#include <functional>
+#include <string>
+
+#include "experiment/record.hpp"
+#include "experiment/spec.hpp"
+#include "experiment/stage_runner.hpp"
+
+namespace scl::experiment {
+
+struct RunOptions {
+  spdlog::logger* log{nullptr};
+  const std::atomic<bool>* stop{nullptr};
+  /// (stage index, steps done, steps total, simulated seconds per step)
+  std::function<void(int, std::int64_t, std::int64_t)> progress;
+  /// Called after each stage completes (for the per-stage summary line).
+  std::function<void(int, const StageRecord&)> on_stage;
+};
+
+/// Runs every stage of `spec` in order, carrying the kernel from stage to stage.
+/// Stops early (record.complete = false) when `stop` is set.
+RunRecord run(const RunSpec& spec, const std::string& scl_version, const RunOptions& options = {});
+
+}  // namespace scl::experiment

@@ -1,0 +1,68 @@
+#pragma once
+// The run result file (SPEC §9): one HDF5 file per run, written atomically. The names of groups,
+// datasets and attributes are a contract with the analysis scripts; see write_hdf5 for the
+// layout. HDF5 itself is confined to lib/io/*.cpp.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "experiment/record.hpp"
+
+namespace scl::io {
+
+/// Writes `run` to `path` atomically: into "<path>.tmp.<pid>" in the same directory, then
+/// rename(2). On any failure the temporary is removed and no new file appears at `path` (an
+/// existing file there is left untouched).
+///
+/// Layout. Root attributes: `scl_version`, `seed` (uint64), `config` (resolved YAML),
+/// `config_name`, `complete` (int 0/1), `stage_count` (int). Group `/stages/<i>` with attributes
+/// `name`, the name lists (`state_names`, `input_names`, `reference_names`, `agent_input_names`,
+/// `kernel_names`, `tracking_names`, `supervisor_input_names`; variable-length string arrays),
+/// `dt`, `seed` (uint64), `steps` (int64) and the StageMetrics fields (bools as int 0/1, counts as
+/// int64, `note` as string); datasets `t`, `episode`, `x`, `x_meas`, `r`, `u`, `u_agent`, `cost`,
+/// `safety/mode` (first `steps` rows), `kernel/{t,H,K,status,condition,gain_error,
+/// closed_loop_radius}` (one entry per update), `initial_H`, `final_H`, `final_K`, `optimum/{K,H}`
+/// (0x0 when the DARE failed), `supervisor/K` (0 x (n+p) without a supervisor),
+/// `metrics/tracking_rmse`, and zero-extent placeholders `sysid/{t,estimate,bound}`,
+/// `safety/{sss_lower,sss_upper}`. Matrices are stored row-major as written on paper. Datasets are
+/// contiguous and uncompressed; object timestamps are off, so the same record gives a
+/// byte-identical file.
+///
+/// An empty `safety_mode` is written as `steps` entries of -1 (no safety filter).
+/// Thread-safe: calls from several threads (to different paths) are serialised inside lib/io.
+/// @throws scl::RunError "<path>: cannot write result: <what>: <HDF5 reason>" on an I/O failure,
+///   or "<path>: inconsistent record: <rule>" when the record's sizes contradict each other
+///   (checked before any file is created).
+void write_hdf5(const experiment::RunRecord& run, const std::string& path);
+
+/// Creates the parent directories of `path` if needed and checks that a file can be created
+/// there (creates and removes a probe file).
+/// @throws scl::InputError "<dir>: output directory cannot be written: <strerror>".
+void ensure_writable(const std::string& path);
+
+/// Per-stage metrics read back from a result file.
+struct StageSummary {
+  std::string name;
+  bool stabilising{false};
+  double gain_error{0.0};
+  long long fss_entries{0};
+  long long interventions{0};
+  double tracking_rmse{0.0};
+  double wall_seconds{0.0};
+};
+
+/// What read_summary returns; `complete` is false for an interrupted run.
+struct RunSummary {
+  std::uint64_t seed{0};
+  std::string config_name;
+  bool complete{false};
+  std::vector<StageSummary> stages;
+};
+
+/// Minimal reader for tooling and tests: the root attributes and per-stage metrics of a file
+/// written by write_hdf5. An interrupted run (`complete` = 0) is read, not rejected.
+/// @throws scl::RunError "<path>: not an scl result: <reason>" if the file cannot be opened or
+///   lacks a required group or attribute (or one has the wrong type or shape).
+RunSummary read_summary(const std::string& path);
+
+}  // namespace scl::io

@@ -1,0 +1,1 @@
+scl_add_test(apps SOURCES cli_test.cpp LIBS scl::common)

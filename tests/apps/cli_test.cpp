@@ -1,0 +1,193 @@
+// End-to-end checks of the scl binary: exit codes, error messages, no partial output,
+// reproducibility of result files and of sweeps.
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <catch2/catch.hpp>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Result {
+  int code;
+  std::string output;  ///< stdout and stderr
+};
+
+Result run(const std::string& args) {
+  const std::string cmd = std::string(SCL_BINARY) + " " + args + " 2>&1";
+  FILE* pipe = popen(cmd.c_str(), "r");
+  REQUIRE(pipe != nullptr);
+  std::string out;
+  char buf[4096];
+  while (std::size_t n = fread(buf, 1, sizeof buf, pipe)) out.append(buf, n);
+  const int status = pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+int shell(const std::string& cmd) {
+  const int status = std::system(cmd.c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+fs::path temp_dir(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("scl-cli-test-" + std::to_string(getpid())) / name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+std::string write_file(const fs::path& p, const std::string& text) {
+  std::ofstream(p) << text;
+  return p.string();
+}
+
+std::string read_file(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+const std::string kSource = SCL_SOURCE_DIR;
+const std::string kOneMass = kSource + "/configs/msd/one_mass.yaml";
+
+}  // namespace
+
+TEST_CASE("--version and --help", "[apps]") {
+  CHECK(run("--version").code == 0);
+  CHECK(run("--version").output.find("scl ") != std::string::npos);
+  CHECK(run("--help").code == 0);
+  CHECK(run("--no-such-flag").code == 2);
+}
+
+TEST_CASE("run writes a complete file at --out and nothing else", "[apps]") {
+  const auto dir = temp_dir("run");
+  const auto out = dir / "r.h5";
+  const auto res = run("run " + kOneMass + " --seed 3 --out " + out.string());
+  INFO(res.output);
+  REQUIRE(res.code == 0);
+  CHECK(fs::exists(out));
+  CHECK(res.output.find("stage 0 one_mass: stabilising") != std::string::npos);
+  int files = 0;
+  for (const auto& e : fs::directory_iterator(dir)) files += e.is_regular_file();
+  CHECK(files == 1);  // no temporary left behind
+  CHECK(run("run " + kOneMass + " --quiet --out " + (dir / "q.h5").string()).output.empty());
+}
+
+TEST_CASE("same config and seed give identical datasets (h5diff)", "[apps]") {
+  const auto dir = temp_dir("repro");
+  const std::string cfg = kSource + "/configs/msd/flat_offline.yaml";
+  const std::string a = (dir / "a.h5").string(), b = (dir / "b.h5").string(), c = (dir / "c.h5").string();
+  REQUIRE(run("run " + cfg + " --seed 7 -q --out " + a).code == 0);
+  REQUIRE(run("run " + cfg + " --seed 7 -q --out " + b).code == 0);
+  REQUIRE(run("run " + cfg + " --seed 8 -q --out " + c).code == 0);
+  // Stage attributes hold wall_seconds, which differs run to run; every dataset and the root
+  // attributes are compared by h5diff, the rest (shapes, stage attributes) by h5compare.
+  CHECK(shell("h5diff -q --exclude-attribute /stages " + a + " " + b) == 0);
+  CHECK(shell("h5diff -q " + a + " " + c + " /stages/0/x /stages/0/x") != 0);
+  CHECK(shell("/usr/bin/python3 " + kSource + "/scripts/h5compare " + a + " " + b + " > /dev/null") == 0);
+  CHECK(shell("/usr/bin/python3 " + kSource + "/scripts/h5compare " + a + " " + c + " > /dev/null") == 1);
+}
+
+TEST_CASE("bad input exits 2, names the place, and writes no result", "[apps]") {
+  const auto dir = temp_dir("bad");
+  const auto out = dir / "out.h5";
+  const std::string good = read_file(kOneMass);
+  auto variant = [&](const std::string& from, const std::string& to) {
+    std::string s = good;
+    const auto pos = s.find(from);
+    REQUIRE(pos != std::string::npos);
+    s.replace(pos, from.size(), to);
+    return s;
+  };
+  struct Case {
+    std::string name, yaml, expect;
+  };
+  const std::vector<Case> cases = {
+      {"missing_key", variant("    task:\n", "    tusk_removed: {}\n    x_task:\n"), "stages[0]"},
+      {"wrong_type", variant("duration: 50", "duration: fifty"), "stages[0].duration"},
+      {"unknown_key", variant("    dt: 0.01", "    dt: 0.01\n    colour: red"), "stages[0].colour"},
+      {"negative_dt", variant("dt: 0.01", "dt: -0.01"), "stages[0].dt"},
+      {"non_square_A", "stages:\n  - plant: {type: lti, A: [[0, 1, 0], [0, 0, 1]], B: [[0], [1]]}\n"
+                       "    task: {errors: [{state: x0, weight: 1}]}\n", "stages[0].plant.A"},
+  };
+  for (const auto& c : cases) {
+    const auto path = write_file(dir / (c.name + ".yaml"), c.yaml);
+    const auto res = run("run " + path + " --out " + out.string());
+    INFO(c.name << ": " << res.output);
+    CHECK(res.code == 2);
+    CHECK(res.output.find(c.expect) != std::string::npos);
+    CHECK(res.output.find(path + ":") != std::string::npos);  // file:line:col
+    CHECK_FALSE(fs::exists(out));
+  }
+  const auto missing = run("run " + (dir / "nope.yaml").string() + " --out " + out.string());
+  CHECK(missing.code == 2);
+  CHECK(missing.output.find("nope.yaml") != std::string::npos);
+  CHECK_FALSE(fs::exists(out));
+
+  // An output directory that cannot be written: a regular file stands where the directory
+  // should be (works as root too).
+  write_file(dir / "blocker", "");
+  const auto unwritable = run("run " + kOneMass + " --out " + (dir / "blocker" / "r.h5").string());
+  CHECK(unwritable.code == 2);
+  CHECK(unwritable.output.find("blocker") != std::string::npos);
+
+  CHECK(run("run " + kOneMass + " --set stages[0].dt=-1 --out " + out.string()).code == 2);
+  CHECK_FALSE(fs::exists(out));
+}
+
+TEST_CASE("zero excitation runs without NaN", "[apps]") {
+  const auto dir = temp_dir("zero_pe");
+  const auto out = dir / "z.h5";
+  const auto res = run("run " + kOneMass + " --set 'stages[0].excitation={type: none}' --out " + out.string());
+  INFO(res.output);
+  CHECK(res.code == 0);
+  CHECK(fs::exists(out));
+  CHECK(res.output.find("nan") == std::string::npos);
+}
+
+TEST_CASE("validate prints a resolved config that validates again", "[apps]") {
+  const auto dir = temp_dir("validate");
+  const auto res = run("validate " + kOneMass);
+  REQUIRE(res.code == 0);
+  const auto path = write_file(dir / "resolved.yaml", res.output);
+  const auto again = run("validate " + path);
+  CHECK(again.code == 0);
+  CHECK(again.output == res.output);
+}
+
+TEST_CASE("optimum prints K* as JSON", "[apps]") {
+  const auto res = run("optimum " + kOneMass);
+  REQUIRE(res.code == 0);
+  CHECK(res.output.find("\"K\": [[") != std::string::npos);
+  CHECK(res.output.find("\"ok\": true") != std::string::npos);
+}
+
+TEST_CASE("sweep: one file per run, summary.csv, same results for --jobs 1 and 2", "[apps]") {
+  const auto d1 = temp_dir("sweep1"), d2 = temp_dir("sweep2");
+  const std::string cfg = kSource + "/configs/msd/flat_offline.yaml";
+  REQUIRE(run("sweep " + cfg + " --runs 4 --first-seed 5 --jobs 1 -q --out " + d1.string()).code == 0);
+  REQUIRE(run("sweep " + cfg + " --runs 4 --first-seed 5 --jobs 2 -q --out " + d2.string()).code == 0);
+  auto strip_wall = [](const std::string& csv) {
+    std::stringstream in(csv), out;
+    std::string line;
+    while (std::getline(in, line)) out << line.substr(0, line.rfind(',')) << "\n";
+    return out.str();
+  };
+  const std::string s1 = read_file(d1 / "summary.csv");
+  CHECK(s1.rfind("seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds\n", 0) == 0);
+  CHECK(strip_wall(s1) == strip_wall(read_file(d2 / "summary.csv")));
+  CHECK(std::count(s1.begin(), s1.end(), '\n') == 5);
+  for (int seed = 5; seed < 9; ++seed) {
+    const std::string f = "flat_offline-seed" + std::to_string(seed) + ".h5";
+    CHECK(fs::exists(d1 / f));
+    CHECK(shell("h5diff -q --exclude-attribute /stages " + (d1 / f).string() + " " + (d2 / f).string()) == 0);
+  }
+}

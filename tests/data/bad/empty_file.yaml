@@ -1,0 +1,1 @@
+# expect: (top level): expected a mapping, got null

@@ -1,0 +1,2 @@
+# expect: stages: expected a non-empty list, got []
+stages: []

@@ -1,0 +1,2 @@
+# expect: yaml:2:1: stages: required key is missing
+seed: 3

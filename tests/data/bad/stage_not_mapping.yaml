@@ -1,0 +1,2 @@
+# expect: stages[0]: expected a mapping, got "stage1"
+stages: [stage1]

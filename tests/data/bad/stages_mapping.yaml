@@ -1,0 +1,2 @@
+# expect: stages: expected a non-empty list, got a mapping
+stages: {dt: 1}

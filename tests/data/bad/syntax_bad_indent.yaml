@@ -1,0 +1,4 @@
+# expect: YAML syntax error
+stages:
+  - dt: 0.01
+   duration: 5

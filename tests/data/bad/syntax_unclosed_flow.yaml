@@ -1,0 +1,2 @@
+# expect: YAML syntax error
+stages: [{dt: 0.01

@@ -1,0 +1,12 @@
+# expect: stages[0].task.errors[0].state: expected a plant state
+stages:
+  - dt: 0.01
+    duration: 10
+    plant:
+      type: mass_spring_damper
+      masses:
+        - {name: m2, m: 0.8, k: 3, c: -1}
+        - {name: m3, m: 0.4, k: 4, c: 3}
+    reference:
+      - {name: ref, amplitude: 0.1, frequency: 0.2, unit: Hz}
+    task: {errors: [{state: m1.x}]}

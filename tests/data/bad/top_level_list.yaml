@@ -1,0 +1,2 @@
+# expect: (top level): expected a mapping, got a sequence
+- stages: []

@@ -1,0 +1,1 @@
+scl_add_test(io SOURCES hdf5_writer_test.cpp LIBS scl::io HDF5::HDF5)

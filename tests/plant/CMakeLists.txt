@@ -1,0 +1,1 @@
+scl_add_test(plant SOURCES plant_test.cpp LIBS scl::plant)

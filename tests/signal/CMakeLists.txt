@@ -1,0 +1,1 @@
+scl_add_test(signal SOURCES signal_test.cpp LIBS scl::signal)
