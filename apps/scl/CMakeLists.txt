@@ -1,8 +1,9 @@
 # The default experiment and the benchmark configs are compiled into the binary so `scl` and
 # `scl bench` work from any directory.
 set(SCL_EMBEDDED_CONFIGS
-  msd/one_mass msd/flat_online msd/flat_offline quadrotor/flat)
-set(SCL_DEFAULT_CONFIG msd/one_mass)
+  msd/one_mass msd/flat_online msd/flat_offline msd/curriculum msd/curriculum_noise
+  quadrotor/flat quadrotor/curriculum)
+set(SCL_DEFAULT_CONFIG msd/curriculum)
 set(embedded_cpp ${CMAKE_CURRENT_BINARY_DIR}/embedded_configs.cpp)
 set(entries "")
 foreach(cfg ${SCL_EMBEDDED_CONFIGS})

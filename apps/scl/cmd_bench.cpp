@@ -40,7 +40,7 @@ void add_bench_command(CLI::App& app, Globals& globals) {
   CLI::App* cmd = app.add_subcommand("bench", "benchmark: simulated seconds per wall second, one thread");
   cmd->add_option("--repeats", *repeats, "timed repetitions per case (median reported)");
   cmd->callback([repeats, &globals]() {
-    const std::vector<BenchCase> cases = {{"msd/flat_online", 2.3}};
+    const std::vector<BenchCase> cases = {{"msd/flat_online", 2.3}, {"msd/curriculum", 7.0}};
     const auto dir = std::filesystem::temp_directory_path() / fmt::format("scl-bench-{}", ::getpid());
     std::filesystem::create_directories(dir);
     fmt::print("{:<22} {:>8} {:>12} {:>14} {:>14} {:>10} {:>12}\n", "case", "sim [s]", "wall [ms]",

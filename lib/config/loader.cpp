@@ -395,13 +395,14 @@ std::vector<experiment::FatalBound> read_fatal_bounds(const Field& f, const Sign
 }
 
 experiment::TransferSpec read_transfer(const Field& f) {
-  const MapField m(f, {"enabled", "new_entries", "new_inputs_from_supervisor"});
+  const MapField m(f, {"enabled", "new_entries", "new_inputs_from_supervisor", "map_rotor_speeds"});
   experiment::TransferSpec t;
   if (auto v = m.get("enabled")) t.enabled = read_bool(*v);
   if (auto v = m.get("new_entries"))
     t.new_entries = read_choice(*v, {"identity", "zero"}) == 0 ? experiment::NewEntries::kIdentity
                                                                : experiment::NewEntries::kZero;
   if (auto v = m.get("new_inputs_from_supervisor")) t.new_inputs_from_supervisor = read_bool(*v);
+  if (auto v = m.get("map_rotor_speeds")) t.map_rotor_speeds = read_bool(*v);
   return t;
 }
 

@@ -208,7 +208,8 @@ void write_stage(Block b, const experiment::StageSpec& s) {
   b.add("transfer",
         "{enabled: " + yes_no(s.transfer.enabled) +
             ", new_entries: " + kernel(s.transfer.new_entries) +
-            ", new_inputs_from_supervisor: " + yes_no(s.transfer.new_inputs_from_supervisor) + "}");
+            ", new_inputs_from_supervisor: " + yes_no(s.transfer.new_inputs_from_supervisor) +
+            ", map_rotor_speeds: " + yes_no(s.transfer.map_rotor_speeds) + "}");
 }
 
 }  // namespace

@@ -111,21 +111,26 @@ Eigen::MatrixXd transferred_kernel(const TransferSpec& spec, const Carry& previo
   Eigen::MatrixXd H = tr.H;
   int seeded = 0;
   if (spec.new_inputs_from_supervisor) {
-    // A new agent input j that the supervisor drove: H_{u_j,X} = H_{u_j,u_j} K_s,j, so that
-    // K = H_uu⁻¹ H_uX starts with the supervisor's row (H_uu is diagonal in the new entries).
+    // A new agent input j that the supervisor drove starts as the Q-function of the
+    // supervisor's row: q(X, u) = q_prev(X) + (u_j + k_s X)ᵀ h (u_j + k_s X) with h = H_jj, i.e.
+    // H_{u_j,X} = h k_s and H_XX += h k_sᵀ k_s. Then K starts with the supervisor's row and H
+    // stays positive semidefinite if the carried kernel was.
     for (std::size_t z = 0; z < kernel_names.size(); ++z) {
       if (tr.source_index[z] >= 0) continue;
       const int sup_row = plant::index_of(previous.supervisor_input_names, kernel_names[z]);
       const bool agent_input = plant::index_of(agent_input_names, kernel_names[z]) >= 0;
       if (sup_row < 0 || !agent_input) continue;
       const auto zi = static_cast<Eigen::Index>(z);
+      Eigen::VectorXd k = Eigen::VectorXd::Zero(H.rows());  // k_s on this stage's X columns
       for (std::size_t c = 0; c < previous.X_names.size(); ++c) {
         const int col = plant::index_of(kernel_names, previous.X_names[c]);
-        if (col < 0) continue;
-        const double v = H(zi, zi) * previous.supervisor_K(sup_row, static_cast<Eigen::Index>(c));
-        H(zi, col) = v;
-        H(col, zi) = v;
+        if (col >= 0) k(col) = previous.supervisor_K(sup_row, static_cast<Eigen::Index>(c));
       }
+      const double h = H(zi, zi);
+      H += h * k * k.transpose();
+      H.row(zi) += h * k.transpose();
+      H.col(zi) += h * k;
+      H(zi, zi) = h;  // k(zi) = 0, so the two lines above only touched the off-diagonal
       rec->transfer_source[z] = -2;
       ++seeded;
     }

@@ -1,0 +1,255 @@
+"""Reading an scl result file (README "HDF5 layout", SPEC section 9) into plain numpy arrays."""
+
+import math
+import re
+
+import h5py
+import numpy as np
+
+# agent::UpdateStatus (lib/agent/q_learner.hpp); only the integers are stored in kernel/status.
+UPDATE_STATUS = {
+    0: "collecting",
+    1: "accepted",
+    2: "rank-deficient",
+    3: "ill-conditioned",
+    4: "non-finite",
+    5: "singular H_uu",
+}
+
+# Safety-filter modes (SPEC section 6). The HDF5 layout only defines -1 (inactive) so far; the
+# other codes are shown as numbers with these names as a guess in the order SPEC lists them.
+SAFETY_MODES = {-1: "inactive", 0: "approve", 1: "suggest", 2: "backup", 3: "last resort"}
+
+
+def _text(v):
+    if isinstance(v, bytes):
+        return v.decode("utf-8", "replace")
+    if isinstance(v, np.ndarray) and v.shape == ():
+        return _text(v[()])
+    return str(v)
+
+
+def _names(v):
+    if v is None:
+        return []
+    if isinstance(v, (str, bytes)):
+        return [_text(v)] if _text(v) else []
+    return [_text(x) for x in np.asarray(v).ravel()]
+
+
+def _scalar(v, default=None):
+    if v is None:
+        return default
+    a = np.asarray(v)
+    if a.size != 1:
+        return default
+    x = a.ravel()[0]
+    if isinstance(x, (bytes, str)):
+        return _text(x)
+    return x.item() if hasattr(x, "item") else x
+
+
+def _dataset(group, path, ndim=None):
+    """The dataset as a float/int array, or None if missing. ndim pads empty shapes."""
+    if path not in group:
+        return None
+    d = group[path]
+    if not isinstance(d, h5py.Dataset):
+        return None
+    a = d[()]
+    a = np.asarray(a)
+    if ndim is not None and a.ndim != ndim:
+        if a.size == 0:
+            a = a.reshape((0,) * ndim)
+        else:
+            return None
+    return a
+
+
+class Stage:
+    """One /stages/<i> group."""
+
+    def __init__(self, index, g):
+        self.index = index
+        at = g.attrs
+        self.attrs = {k: at[k] for k in at.keys()}
+        self.name = _text(at.get("name", "stage%d" % index))
+        self.state_names = _names(at.get("state_names"))
+        self.input_names = _names(at.get("input_names"))
+        self.reference_names = _names(at.get("reference_names"))
+        self.agent_input_names = _names(at.get("agent_input_names"))
+        self.kernel_names = _names(at.get("kernel_names"))
+        self.tracking_names = _names(at.get("tracking_names"))
+        self.supervisor_input_names = _names(at.get("supervisor_input_names"))
+        self.dt = float(_scalar(at.get("dt"), float("nan")))
+        self.note = _text(at.get("note", ""))
+        self.transfer_note = ""
+        if "transfer" in g:
+            self.transfer_note = _text(g["transfer"].attrs.get("note", ""))
+
+        self.t = _dataset(g, "t", 1)
+        self.episode = _dataset(g, "episode", 1)
+        self.x = _dataset(g, "x", 2)
+        self.x_meas = _dataset(g, "x_meas", 2)
+        self.r = _dataset(g, "r", 2)
+        self.u = _dataset(g, "u", 2)
+        self.u_agent = _dataset(g, "u_agent", 2)
+        self.cost = _dataset(g, "cost", 1)
+        self.kernel_t = _dataset(g, "kernel/t", 1)
+        self.kernel_status = _dataset(g, "kernel/status", 1)
+        self.kernel_H = _dataset(g, "kernel/H", 3)
+        self.kernel_K = _dataset(g, "kernel/K", 3)
+        self.kernel_gain_error = _dataset(g, "kernel/gain_error", 1)
+        self.kernel_radius = _dataset(g, "kernel/closed_loop_radius", 1)
+        self.initial_H = _dataset(g, "initial_H", 2)
+        self.final_H = _dataset(g, "final_H", 2)
+        self.final_K = _dataset(g, "final_K", 2)
+        self.optimum_H = _dataset(g, "optimum/H", 2)
+        self.optimum_K = _dataset(g, "optimum/K", 2)
+        self.supervisor_K = _dataset(g, "supervisor/K", 2)
+        self.tracking_rmse_per_signal = _dataset(g, "metrics/tracking_rmse", 1)
+        self.safety_mode = _dataset(g, "safety/mode", 1)
+        self.sss_lower = _dataset(g, "safety/sss_lower", 2)
+        self.sss_upper = _dataset(g, "safety/sss_upper", 2)
+        self.sysid_t = _dataset(g, "sysid/t", 1)
+        self.sysid_estimate = _dataset(g, "sysid/estimate", 3)
+        self.sysid_bound = _dataset(g, "sysid/bound", 3)
+
+        n = len(self.state_names)
+        if self.x is not None and self.x.shape[1] != n:
+            self.state_names = (self.state_names + ["x%d" % j for j in range(self.x.shape[1])])[
+                : self.x.shape[1]
+            ]
+        if self.u is not None and self.u.shape[1] != len(self.input_names):
+            self.input_names = (self.input_names + ["u%d" % j for j in range(self.u.shape[1])])[
+                : self.u.shape[1]
+            ]
+        if self.r is not None and self.r.shape[1] != len(self.reference_names):
+            self.reference_names = (
+                self.reference_names + ["r%d" % j for j in range(self.r.shape[1])]
+            )[: self.r.shape[1]]
+
+        self.time = continuous_time(self.t, self.episode, self.dt)
+        self.episode_starts = episode_starts(self.time, self.episode)
+
+    # --- metrics -------------------------------------------------------------------------------
+    def metric(self, key, default=None):
+        return _scalar(self.attrs.get(key), default)
+
+    @property
+    def steps(self):
+        s = self.metric("steps")
+        if s is None and self.t is not None:
+            s = len(self.t)
+        return s
+
+    @property
+    def n_updates(self):
+        return 0 if self.kernel_status is None else len(self.kernel_status)
+
+    @property
+    def accepted(self):
+        if self.kernel_status is None:
+            return np.zeros(0, dtype=bool)
+        return self.kernel_status == 1
+
+    def has_time_series(self):
+        return self.time is not None and len(self.time) > 0
+
+    # --- signals -------------------------------------------------------------------------------
+    def tracking_pairs(self):
+        """[(state, reference)] from tracking_names ("state-reference"), split against the
+        known names (names may contain '-' themselves)."""
+        out = []
+        for tn in self.tracking_names:
+            pair = None
+            for s in self.state_names:
+                if tn.startswith(s + "-") and tn[len(s) + 1 :] in self.reference_names:
+                    pair = (s, tn[len(s) + 1 :])
+                    break
+            if pair is None and "-" in tn:
+                a, b = tn.split("-", 1)
+                pair = (a, b)
+            if pair is not None:
+                out.append(pair)
+        return out
+
+    def reference_of(self, state):
+        for s, r in self.tracking_pairs():
+            if s == state and r in self.reference_names:
+                return r
+        return None
+
+    def state_column(self, name):
+        return self.state_names.index(name) if name in self.state_names else None
+
+    def reference_column(self, name):
+        return self.reference_names.index(name) if name in self.reference_names else None
+
+    def initial_gain_error(self):
+        """‖K0 − K*‖_F/‖K*‖_F of the gain of initial_H (K = H_uu⁻¹ H_ux), or None."""
+        H, Ks = self.initial_H, self.optimum_K
+        if H is None or Ks is None or Ks.size == 0:
+            return None
+        q = Ks.shape[1]
+        if H.shape[0] <= q:
+            return None
+        try:
+            K0 = np.linalg.solve(H[q:, q:], H[q:, :q])
+        except np.linalg.LinAlgError:
+            return None
+        if K0.shape != Ks.shape:
+            return None
+        nk = np.linalg.norm(Ks)
+        return float(np.linalg.norm(K0 - Ks) / nk) if nk > 0 else None
+
+
+class Run:
+    def __init__(self, path):
+        self.path = path
+        with h5py.File(path, "r") as f:
+            at = f.attrs
+            self.attrs = {k: at[k] for k in at.keys()}
+            self.config_yaml = _text(at.get("config", ""))
+            self.config_name = _text(at.get("config_name", "")) or _config_name(self.config_yaml)
+            self.seed = _scalar(at.get("seed"))
+            self.scl_version = _text(at.get("scl_version", "?"))
+            c = _scalar(at.get("complete"))
+            self.complete = None if c is None else bool(c)
+            self.stage_count = _scalar(at.get("stage_count"))
+            self.stages = []
+            if "stages" in f:
+                keys = [k for k in f["stages"].keys() if re.fullmatch(r"\d+", k)]
+                for k in sorted(keys, key=int):
+                    self.stages.append(Stage(int(k), f["stages"][k]))
+
+
+def _config_name(yaml_text):
+    m = re.search(r"^name:\s*(.+?)\s*$", yaml_text or "", re.M)
+    return m.group(1).strip("\"'") if m else "?"
+
+
+def continuous_time(t, episode, dt):
+    """Time within the episode made continuous across episodes (episode k starts where k−1
+    ended, one dt later)."""
+    if t is None:
+        return None
+    t = np.asarray(t, dtype=float)
+    if episode is None or len(episode) != len(t) or len(t) == 0:
+        return t
+    out = t.copy()
+    offset = 0.0
+    step = dt if (dt and math.isfinite(dt)) else 0.0
+    for e in np.unique(episode):
+        idx = np.nonzero(episode == e)[0]
+        out[idx] = t[idx] + offset
+        offset = out[idx[-1]] + step
+    return out
+
+
+def episode_starts(time, episode):
+    """Times at which episodes 1, 2, … start (for vertical separators)."""
+    if time is None or episode is None or len(episode) != len(time) or len(time) < 2:
+        return []
+    change = np.nonzero(np.diff(episode) != 0)[0] + 1
+    return [float(time[i]) for i in change]
