@@ -30,3 +30,6 @@ foreach(dir ${SCL_TEST_MODULES})
     add_subdirectory(${dir})
   endif()
 endforeach()
+
+# The plotting scripts (Python, /usr/bin/python3), checked on small generated results.
+add_subdirectory(scripts)
