@@ -39,7 +39,7 @@ struct Node {
 /// Parses one YAML document. @throws scl::InputError "source:line:col: ..." on syntax errors,
 /// duplicate keys, more than one document or an alias expansion beyond kMaxNodes.
 Node parse_document(const std::string& text, const std::string& source);
-constexpr std::size_t kMaxNodes = 250000;  ///< ~40 MB of tree; a 63x63 matrix is 4000
+constexpr std::size_t kMaxNodes = 50000;  ///< ~8 MB of tree; a 63x63 matrix is 4000
 
 /// Applies one "yaml.path=value" override (value parsed as YAML) to `root`. Missing map keys on
 /// the path are created; list indices must exist. Nodes written are marked "--set <path>".
