@@ -111,6 +111,10 @@ stages:
       input_weight: 1
   - name: rotor_speeds
     duration: 10
+    # The reference starts at a random phase while the quadrotor starts near hover, so the
+    # first seconds are the transient of a z offset of up to 2 m (RMSE over 0–1 s ≈ 0.57 m,
+    # over 2–10 s ≈ 0.011 m); tracking RMSE is measured from t = 2 s on.
+    rmse_after: 2
     plant: {type: quadrotor, reduced: true, rotor_inputs: true}
     agent: {inputs: [Omega1, Omega2, Omega3, Omega4], learning: false}
     supervisor: {type: none}

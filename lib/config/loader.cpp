@@ -410,7 +410,8 @@ experiment::TransferSpec read_transfer(const Field& f) {
 double read_stage(const Field& f, std::size_t index, StageSpec* s) {
   const MapField m(
       f, {"name", "dt", "duration", "episodes", "plant", "reference", "agent", "task", "excitation",
-          "noise", "bounds", "initial_state", "supervisor", "fatal_bounds", "transfer"});
+          "noise", "bounds", "initial_state", "supervisor", "fatal_bounds", "transfer",
+          "rmse_after"});
   Node storage;
   s->name = "stage" + std::to_string(index);
   if (auto v = m.get("name")) s->name = read_name(*v);
@@ -419,6 +420,12 @@ double read_stage(const Field& f, std::size_t index, StageSpec* s) {
   const Field duration = given.value_or(Field{f.node, f.path + ".duration"});
   if (given) s->duration = read_number(duration, Sign::kPositive);
   if (auto v = m.get("episodes")) s->episodes = static_cast<int>(read_integer(*v, 1, kMaxEpisodes));
+  if (auto v = m.get("rmse_after")) {
+    s->rmse_after = read_number(*v, Sign::kNonNegative);
+    if (!(s->rmse_after < s->duration))
+      v->fail("expected a time before the end of the episode (duration " + format_number(s->duration) +
+              "), got " + format_number(s->rmse_after));
+  }
   const double steps = s->episodes * (s->duration / s->dt);
   if (!(steps <= kMaxStepsPerStage))
     duration.fail("episodes x duration / dt = " + fmt::format("{:.3g}", steps) +

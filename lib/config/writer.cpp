@@ -159,7 +159,8 @@ void write_stage(Block b, const experiment::StageSpec& s) {
   b.add("name", str(s.name))
       .add("dt", num(s.dt))
       .add("duration", num(s.duration))
-      .add("episodes", std::to_string(s.episodes));
+      .add("episodes", std::to_string(s.episodes))
+      .add("rmse_after", num(s.rmse_after));
   write_plant(b.nested("plant"), s.plant);
 
   Block ref = b.list("reference", s.reference.sinusoids.size());

@@ -82,6 +82,7 @@ struct StageSpec {
   double dt{0.01};        ///< s
   double duration{50.0};  ///< s, per episode
   int episodes{1};        ///< > 1: offline learning, the plant reset each episode, H kept
+  double rmse_after{0.0}; ///< s; tracking RMSE counts steps from this time of each episode on
   PlantSpec plant;
   signal::ReferenceParams reference;
   agent::TaskParams task;

@@ -279,7 +279,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
     rec.updates.push_back(std::move(up));
   };
 
-  std::int64_t k = 0;
+  std::int64_t k = 0, rmse_steps = 0;
   bool stopped = false;
   for (int ep = 0; ep < spec.episodes && !stopped; ++ep) {
     sampler.sample(init_rng, x0);
@@ -320,9 +320,12 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
       }
       err.noalias() = task.C1.leftCols(n) * plant.state();
       err.noalias() += task.C1.rightCols(p) * r;
-      for (std::size_t j = 0; j < tracking_rows.size(); ++j) {
-        const double v = err(tracking_rows[j]);
-        sq_err(static_cast<Eigen::Index>(j)) += v * v;
+      if (rec.t(k) >= spec.rmse_after - 1e-9 * spec.dt) {
+        ++rmse_steps;
+        for (std::size_t j = 0; j < tracking_rows.size(); ++j) {
+          const double v = err(tracking_rows[j]);
+          sq_err(static_cast<Eigen::Index>(j)) += v * v;
+        }
       }
 
       plant.step(u);
@@ -354,9 +357,9 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
   mt.closed_loop_radius = agent::closed_loop_radius(task, K_full);
   mt.stabilising = mt.closed_loop_radius < 1.0;
   mt.gain_error = optimum.ok() ? gain_error(learner.K(), optimum.K) : std::numeric_limits<double>::quiet_NaN();
-  if (!tracking_rows.empty() && k > 0) {
-    mt.tracking_rmse_per_signal = (sq_err / static_cast<double>(k)).cwiseSqrt();
-    mt.tracking_rmse = std::sqrt(sq_err.sum() / static_cast<double>(k * static_cast<std::int64_t>(tracking_rows.size())));
+  if (!tracking_rows.empty() && rmse_steps > 0) {
+    mt.tracking_rmse_per_signal = (sq_err / static_cast<double>(rmse_steps)).cwiseSqrt();
+    mt.tracking_rmse = std::sqrt(sq_err.sum() / static_cast<double>(rmse_steps * static_cast<std::int64_t>(tracking_rows.size())));
   } else {
     mt.tracking_rmse_per_signal = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(tracking_rows.size()));
     mt.tracking_rmse = std::numeric_limits<double>::quiet_NaN();
