@@ -40,26 +40,33 @@ void unpack(const Eigen::Ref<const Eigen::VectorXd>& h, Eigen::Ref<Eigen::Matrix
 
 QLearner::QLearner(const LearnerOptions& options, Eigen::Index nx, Eigen::Index ma, double gamma,
                    const Eigen::MatrixXd& H0)
-    : options_(options), nx_(nx), ma_(ma), d_(nx + ma), nf_(feature_count(nx + ma)), gamma_(gamma) {
+    : options_(options),
+      nx_(nx),
+      ma_(ma),
+      d_(nx + ma),
+      nf_(feature_count(nx + ma)),
+      nc_(nf_ + (options.constant_feature ? 1 : 0)),
+      gamma_(gamma) {
   if (nx < 1 || ma < 1) throw std::invalid_argument("QLearner: empty state or input");
   if (H0.rows() != d_ || H0.cols() != d_) throw std::invalid_argument("QLearner: H0 must be d x d");
   if (!(options.sample_factor >= 1.0))
     throw std::invalid_argument("QLearner: sample_factor must be >= 1 (need as many samples as parameters)");
-  rows_ = static_cast<Eigen::Index>(std::ceil(options.sample_factor * static_cast<double>(nf_)));
-  Phi_.resize(rows_, nf_);
+  rows_ = static_cast<Eigen::Index>(std::ceil(options.sample_factor * static_cast<double>(nc_)));
+  Phi_.resize(rows_, nc_);
   b_.resize(rows_);
   Z_.resize(d_);
   Zn_.resize(d_);
   phi_.resize(nf_);
   phin_.resize(nf_);
-  qr_ = Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(rows_, nf_);
-  scale_.resize(nf_);
-  h_.resize(nf_);
+  qr_ = Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(rows_, nc_);
+  scale_.resize(nc_);
+  h_.resize(nc_);
   H_candidate_.resize(d_, d_);
-  h_prev_.resize(nf_);
+  h_prev_.resize(nc_);
   rhs_.resize(rows_);
   for (Eigen::Index i = 0; i < d_; ++i)
     for (Eigen::Index j = i; j < d_; ++j) policy_feature_.push_back(i >= nx_ || j >= nx_);
+  if (options.constant_feature) policy_feature_.push_back(false);
   K_ = Eigen::MatrixXd::Zero(ma_, nx_);
   H_ = H0;
   derive_gain();
@@ -92,11 +99,13 @@ UpdateOutcome QLearner::observe(const Eigen::Ref<const Eigen::VectorXd>& X,
   Zn_.tail(ma_).noalias() = -K_ * X_next;  // the policy's own action, no excitation
   features(Z_, phi_);
   if (options_.algorithm == Algorithm::kValueIteration) {
-    Phi_.row(filled_) = phi_.transpose();
-    b_(filled_) = cost + gamma_ * Zn_.dot(H_ * Zn_);
+    Phi_.row(filled_).head(nf_) = phi_.transpose();
+    if (nc_ > nf_) Phi_(filled_, nf_) = 1.0;
+    b_(filled_) = cost + gamma_ * (Zn_.dot(H_ * Zn_) + c_);
   } else {
     features(Zn_, phin_);
-    Phi_.row(filled_) = (phi_ - gamma_ * phin_).transpose();
+    Phi_.row(filled_).head(nf_) = (phi_ - gamma_ * phin_).transpose();
+    if (nc_ > nf_) Phi_(filled_, nf_) = 1.0 - gamma_;
     b_(filled_) = cost;
   }
   ++filled_;
@@ -113,7 +122,7 @@ UpdateOutcome QLearner::solve() {
   }
   // Equilibrate columns so the rank decision and the condition estimate do not depend on the
   // physical units of the signals.
-  for (Eigen::Index j = 0; j < nf_; ++j) {
+  for (Eigen::Index j = 0; j < nc_; ++j) {
     const double s = Phi_.col(j).norm();
     scale_(j) = s > 0.0 ? 1.0 / s : 0.0;
   }
@@ -141,15 +150,16 @@ UpdateOutcome QLearner::solve() {
   Eigen::Index k = 0;
   for (Eigen::Index i = 0; i < d_; ++i)
     for (Eigen::Index j = i; j < d_; ++j, ++k) h_prev_(k) = H_(i, j) / scale_(k);
-  if (rank < nf_) {
+  if (nc_ > nf_) h_prev_(nf_) = c_ / scale_(nf_);
+  if (rank < nc_) {
     // Null space of R P' is P [−R11⁻¹ R12; I]; reject if it touches a policy feature.
-    const Eigen::Index nn = nf_ - rank;
+    const Eigen::Index nn = nc_ - rank;
     const Eigen::MatrixXd R11 = R.topLeftCorner(rank, rank);
     Eigen::MatrixXd N_top = -R11.triangularView<Eigen::Upper>().solve(R.topRightCorner(rank, nn));
     const auto& perm = qr_.colsPermutation().indices();
     for (Eigen::Index c = 0; c < nn; ++c) {
       const double norm = std::sqrt(N_top.col(c).squaredNorm() + 1.0);
-      for (Eigen::Index i = 0; i < nf_; ++i) {
+      for (Eigen::Index i = 0; i < nc_; ++i) {
         const double v = i < rank ? N_top(i, c) : (i - rank == c ? 1.0 : 0.0);
         if (policy_feature_[static_cast<std::size_t>(perm(i))] && std::abs(v) > 1e-6 * norm) {
           out.status = UpdateStatus::kRankDeficient;
@@ -166,7 +176,7 @@ UpdateOutcome QLearner::solve() {
     out.status = UpdateStatus::kNonFinite;
     return out;
   }
-  unpack(h_, H_candidate_);
+  unpack(h_.head(nf_), H_candidate_);
   Eigen::FullPivLU<Eigen::MatrixXd> lu(H_candidate_.bottomRightCorner(ma_, ma_));
   if (!lu.isInvertible()) {
     out.status = UpdateStatus::kSingularHuu;
@@ -174,6 +184,7 @@ UpdateOutcome QLearner::solve() {
   }
   Eigen::LLT<Eigen::MatrixXd> llt(H_candidate_.bottomRightCorner(ma_, ma_));
   out.H_uu_positive_definite = llt.info() == Eigen::Success;
+  if (nc_ > nf_) c_ = h_(nf_);
   H_.swap(H_candidate_);
   derive_gain();
   out.status = UpdateStatus::kAccepted;

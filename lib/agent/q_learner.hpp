@@ -27,6 +27,10 @@ struct LearnerOptions {
   double sample_factor{2.0};   ///< epoch length = ceil(sample_factor · d(d+1)/2)
   double max_condition{1e10};  ///< reject an epoch whose equilibrated regressor is worse
   bool learning{true};         ///< false: the kernel is frozen (evaluation stages)
+  /// Adds a constant to the regression, q(Z) = Zᵀ H Z + c. With measurement noise ν the Bellman
+  /// equation has the constant E[νᵀQ1ν]/(1 − γ), which no quadratic feature can represent; without
+  /// c it is forced into H (thesis and authors' code: no constant).
+  bool constant_feature{false};
 };
 
 enum class UpdateStatus {
@@ -86,7 +90,8 @@ class QLearner {
   UpdateOutcome solve();
 
   LearnerOptions options_;
-  Eigen::Index nx_, ma_, d_, nf_, rows_;
+  Eigen::Index nx_, ma_, d_, nf_, nc_, rows_;  // nc_ = nf_ (+1 with the constant feature)
+  double c_{0.0};
   double gamma_;
   Eigen::MatrixXd H_, K_;
   // Epoch workspace, sized once.

@@ -1,4 +1,5 @@
 // The schema of docs/config-reference.md: document tree -> RunSpec, one reader per section.
+#include "common/glob.hpp"
 #include "config/loader.hpp"
 
 #include <fmt/format.h>
@@ -47,12 +48,6 @@ std::string one_of(const std::vector<std::string>& names) {
   return "one of " + out;
 }
 
-bool glob_match(const char* p, const char* s) {
-  if (*p == '\0') return *s == '\0';
-  if (*p == '*') return glob_match(p + 1, s) || (*s != '\0' && glob_match(p, s + 1));
-  if (*s == '\0') return false;
-  return (*p == '?' || *p == *s) && glob_match(p + 1, s + 1);
-}
 
 /// The section `key` of `m`, or an empty mapping standing in for it (so defaults come from one
 /// code path). `storage` holds the stand-in.
@@ -209,7 +204,7 @@ signal::ReferenceParams read_reference(const Field& f, Signals* sig) {
 
 void read_agent(const Field& f, StageSpec* s, Signals* sig) {
   const MapField m(f, {"inputs", "algorithm", "discount", "sample_factor", "max_condition",
-                       "learning", "initial_kernel"});
+                       "learning", "initial_kernel", "constant_feature"});
   sig->agent_inputs = sig->inputs;
   if (auto in = m.get("inputs")) {
     sig->agent_inputs = read_names(*in);
@@ -235,6 +230,7 @@ void read_agent(const Field& f, StageSpec* s, Signals* sig) {
   };
   if (auto v = m.get("sample_factor")) s->learner.sample_factor = at_least_one(*v);
   if (auto v = m.get("max_condition")) s->learner.max_condition = at_least_one(*v);
+  if (auto v = m.get("constant_feature")) s->learner.constant_feature = read_bool(*v);
   if (auto v = m.get("learning")) s->learner.learning = read_bool(*v);
   if (auto v = m.get("initial_kernel"))
     s->initial_kernel = read_choice(*v, {"identity", "zero"}) == 0
@@ -406,12 +402,102 @@ experiment::TransferSpec read_transfer(const Field& f) {
   return t;
 }
 
+experiment::SysidSpec read_sysid(const Field& f) {
+  const MapField m(f, {"enabled", "window", "window_length", "forgetting", "sample_factor", "bound",
+                       "lambda", "record_every"});
+  experiment::SysidSpec s;
+  auto& o = s.options;
+  if (auto v = m.get("enabled")) s.enabled = read_bool(*v);
+  if (auto v = m.get("window"))
+    o.window = static_cast<sysid::Window>(read_choice(*v, {"growing", "sliding", "forgetting"}));
+  if (auto v = m.get("window_length")) o.window_length = static_cast<int>(read_integer(*v, 1, 100000000));
+  if (auto v = m.get("forgetting")) {
+    o.forgetting = read_number(*v, Sign::kPositive);
+    if (!(o.forgetting <= 1.0)) v->fail("expected a factor in (0, 1], got " + format_number(o.forgetting));
+  }
+  if (auto v = m.get("sample_factor")) {
+    o.sample_factor = read_number(*v, Sign::kPositive);
+    if (!(o.sample_factor >= 1.0)) v->fail("expected a number >= 1, got " + format_number(o.sample_factor));
+  }
+  if (auto v = m.get("bound"))
+    o.bound = read_choice(*v, {"uniform", "normal"}) == 0 ? sysid::BoundType::kUniform : sysid::BoundType::kNormal;
+  if (auto v = m.get("lambda")) o.lambda = read_number(*v, Sign::kPositive);
+  if (auto v = m.get("record_every")) s.record_every = static_cast<int>(read_integer(*v, 1, 1000000000));
+  return s;
+}
+
+experiment::SafetySpec read_safety(const Field& f, const Signals& sig,
+                                   const std::vector<experiment::FatalBound>& fatal) {
+  if (read_type(f, {"none", "sherpa"}, 0) == 0) {
+    (void)MapField(f, {"type"});
+    return experiment::NoSafety{};
+  }
+  const MapField m(f, {"type", "restricted", "sensor_reach", "closeness", "horizon", "backup_tries",
+                       "action_tries", "max_backups", "perturbation", "random_probability",
+                       "keep_excitation", "excitation_sigmas", "noise_in_initial", "noise_sigmas",
+                       "include_supervisor", "last_resort"});
+  experiment::SherpaSpec s;
+  const Field restricted = m.need("restricted");
+  s.restricted = read_names(restricted);
+  if (s.restricted.empty()) restricted.fail("expected at least one restricted state, got []");
+  for (std::size_t j = 0; j < s.restricted.size(); ++j) {
+    bool bounded = false;
+    for (const auto& b : fatal) bounded = bounded || b.state == s.restricted[j];
+    if (!contains(sig.states, s.restricted[j]))
+      restricted.item(j).fail("expected a plant state (" + one_of(sig.states) + "), got \"" + s.restricted[j] + "\"");
+    if (!bounded)
+      restricted.item(j).fail("restricted state \"" + s.restricted[j] + "\" has no entry in fatal_bounds");
+  }
+  if (auto v = m.get("sensor_reach"))
+    s.sensor_reach = read_values(*v, s.restricted.size(), "restricted state", Sign::kNonNegative);
+  const Field closeness = m.need("closeness");
+  for (const Field& item : read_list(closeness, true)) {
+    const MapField c(item, {"states", "delta"});
+    experiment::ClosenessRange r;
+    const Field states = c.need("states");
+    r.states = read_names(states);
+    if (r.states.empty()) states.fail("expected a non-empty list of state names, got []");
+    for (std::size_t j = 0; j < r.states.size(); ++j) {
+      bool matched = false;
+      for (const auto& st : sig.states) matched = matched || glob_match(r.states[j].c_str(), st.c_str());
+      for (const auto& st : sig.references) matched = matched || glob_match(r.states[j].c_str(), st.c_str());
+      if (!matched)
+        states.item(j).fail("expected a plant or reference state or a pattern matching one, got \"" + r.states[j] + "\"");
+    }
+    r.delta = read_number(c.need("delta"), Sign::kPositive);
+    s.closeness.push_back(r);
+  }
+  if (auto v = m.get("horizon")) {
+    const auto [lo, hi] = read_range(*v, false);
+    if (!(lo >= 1 && hi <= 10000 && lo == static_cast<int>(lo) && hi == static_cast<int>(hi)))
+      v->fail("expected [h_min, h_max] with integers 1 <= h_min <= h_max <= 10000");
+    s.h_min = static_cast<int>(lo);
+    s.h_max = static_cast<int>(hi);
+  }
+  if (auto v = m.get("backup_tries")) s.backup_tries = static_cast<int>(read_integer(*v, 1, 10000));
+  if (auto v = m.get("action_tries")) s.action_tries = static_cast<int>(read_integer(*v, 0, 10000));
+  if (auto v = m.get("max_backups")) s.max_backups = static_cast<int>(read_integer(*v, 1, 10000));
+  if (auto v = m.get("perturbation")) s.perturbation = read_number(*v, Sign::kNonNegative);
+  if (auto v = m.get("random_probability")) {
+    s.random_probability = read_number(*v, Sign::kNonNegative);
+    if (!(s.random_probability <= 1.0)) v->fail("expected a probability in [0, 1], got " + format_number(s.random_probability));
+  }
+  if (auto v = m.get("keep_excitation")) s.keep_excitation = read_bool(*v);
+  if (auto v = m.get("excitation_sigmas")) s.excitation_sigmas = read_number(*v, Sign::kNonNegative);
+  if (auto v = m.get("noise_in_initial")) s.noise_in_initial = read_bool(*v);
+  if (auto v = m.get("noise_sigmas")) s.noise_sigmas = read_number(*v, Sign::kNonNegative);
+  if (auto v = m.get("include_supervisor")) s.include_supervisor = read_bool(*v);
+  if (auto v = m.get("last_resort"))
+    s.last_resort = static_cast<experiment::LastResortSpec>(read_choice(*v, {"backup_gain", "zero", "pass_through"}));
+  return s;
+}
+
 /// Reads stage `index`; returns the numbers it records (for the per-run limit).
 double read_stage(const Field& f, std::size_t index, StageSpec* s) {
   const MapField m(
       f, {"name", "dt", "duration", "episodes", "plant", "reference", "agent", "task", "excitation",
           "noise", "bounds", "initial_state", "supervisor", "fatal_bounds", "transfer",
-          "rmse_after"});
+          "rmse_after", "sysid", "safety"});
   Node storage;
   s->name = "stage" + std::to_string(index);
   if (auto v = m.get("name")) s->name = read_name(*v);
@@ -454,6 +540,15 @@ double read_stage(const Field& f, std::size_t index, StageSpec* s) {
   s->supervisor = read_supervisor(section(m, "supervisor", storage), sig);
   if (auto v = m.get("fatal_bounds")) s->fatal_bounds = read_fatal_bounds(*v, sig);
   s->transfer = read_transfer(section(m, "transfer", storage));
+  s->sysid = read_sysid(section(m, "sysid", storage));
+  s->safety = read_safety(section(m, "safety", storage), sig, s->fatal_bounds);
+  if (std::holds_alternative<experiment::SherpaSpec>(s->safety)) {
+    if (!std::holds_alternative<signal::GaussianExcitation>(s->excitation) &&
+        !std::holds_alternative<signal::NoExcitation>(s->excitation))
+      f.fail("safety: sherpa needs a gaussian (or no) excitation to bound it (excitation_sigmas)");
+    if (s->bounds.lower.empty())
+      f.fail("safety: sherpa needs input bounds (bounds.lower, bounds.upper)");
+  }
   // t, x, x_meas, r, u, u_agent, cost per step.
   return steps * static_cast<double>(2 * n + p + 2 * mi + 2);
 }

@@ -177,6 +177,7 @@ void write_stage(Block b, const experiment::StageSpec& s) {
       .add("discount", num(s.task.discount))
       .add("sample_factor", num(s.learner.sample_factor))
       .add("max_condition", num(s.learner.max_condition))
+      .add("constant_feature", yes_no(s.learner.constant_feature))
       .add("learning", yes_no(s.learner.learning))
       .add("initial_kernel", kernel(s.initial_kernel));
 
@@ -211,6 +212,37 @@ void write_stage(Block b, const experiment::StageSpec& s) {
             ", new_entries: " + kernel(s.transfer.new_entries) +
             ", new_inputs_from_supervisor: " + yes_no(s.transfer.new_inputs_from_supervisor) +
             ", map_rotor_speeds: " + yes_no(s.transfer.map_rotor_speeds) + "}");
+
+  const auto& o = s.sysid.options;
+  static const char* kWindows[] = {"growing", "sliding", "forgetting"};
+  b.add("sysid", "{enabled: " + yes_no(s.sysid.enabled) + ", window: " + kWindows[static_cast<int>(o.window)] +
+                     ", window_length: " + std::to_string(o.window_length) + ", forgetting: " + num(o.forgetting) +
+                     ", sample_factor: " + num(o.sample_factor) + ", bound: " +
+                     (o.bound == sysid::BoundType::kUniform ? "uniform" : "normal") + ", lambda: " + num(o.lambda) +
+                     ", record_every: " + std::to_string(s.sysid.record_every) + "}");
+  if (const auto* sh = std::get_if<experiment::SherpaSpec>(&s.safety)) {
+    static const char* kLast[] = {"backup_gain", "zero", "pass_through"};
+    Block safety = b.nested("safety");
+    safety.add("type", "sherpa")
+        .add("restricted", flow(sh->restricted))
+        .add("sensor_reach", flow(sh->sensor_reach));
+    Block close = safety.list("closeness", sh->closeness.size());
+    for (const auto& c : sh->closeness) close.item("{states: " + flow(c.states) + ", delta: " + num(c.delta) + "}");
+    safety.add("horizon", "[" + std::to_string(sh->h_min) + ", " + std::to_string(sh->h_max) + "]")
+        .add("backup_tries", std::to_string(sh->backup_tries))
+        .add("action_tries", std::to_string(sh->action_tries))
+        .add("max_backups", std::to_string(sh->max_backups))
+        .add("perturbation", num(sh->perturbation))
+        .add("random_probability", num(sh->random_probability))
+        .add("keep_excitation", yes_no(sh->keep_excitation))
+        .add("excitation_sigmas", num(sh->excitation_sigmas))
+        .add("noise_in_initial", yes_no(sh->noise_in_initial))
+        .add("noise_sigmas", num(sh->noise_sigmas))
+        .add("include_supervisor", yes_no(sh->include_supervisor))
+        .add("last_resort", kLast[static_cast<int>(sh->last_resort)]);
+  } else {
+    b.add("safety", "{type: none}");
+  }
 }
 
 }  // namespace

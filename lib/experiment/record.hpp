@@ -27,6 +27,9 @@ struct StageMetrics {
   double gain_error{0.0};
   std::int64_t fss_entries{0};
   std::int64_t interventions{0};
+  std::int64_t fss_entries_unfiltered{0};  ///< FSS steps while no safety filter was active
+  double first_model_time{-1.0};           ///< s of the first identified model (-1: none)
+  double sysid_coverage{0.0};              ///< final fraction of true parameters inside the bounds
   double tracking_rmse{0.0};  ///< RMS over all tracking errors and steps
   Eigen::VectorXd tracking_rmse_per_signal;  ///< one per tracking error row
   double wall_seconds{0.0};
@@ -50,6 +53,14 @@ struct StageRecord {
   RowMatrix x, x_meas, r, u, u_agent;
   Eigen::VectorXd cost;
   std::vector<std::int8_t> safety_mode;  ///< -1 inactive
+  std::vector<std::string> restricted_names;  ///< columns of sss_lower/sss_upper
+  RowMatrix sss_lower, sss_upper;             ///< N x r (±inf while empty)
+  std::vector<std::int32_t> backup_steps_left, candidates_tried, backup_index;
+  // Identification, every record_every steps: [vec(A) vec(B) vec(F)] row-major.
+  std::vector<std::string> sysid_names;
+  std::vector<double> sysid_t, sysid_coverage;
+  RowMatrix sysid_estimate, sysid_bound;
+  std::int64_t sysid_rows{0};
   std::vector<KernelUpdate> updates;
   Eigen::MatrixXd optimum_H, optimum_K;  ///< empty if the DARE failed
   Eigen::MatrixXd supervisor_K;          ///< m_s x (n+p)

@@ -15,6 +15,7 @@
 #include "plant/quadrotor.hpp"
 #include "signal/excitation.hpp"
 #include "signal/reference.hpp"
+#include "sysid/least_squares_identifier.hpp"
 
 namespace scl::experiment {
 
@@ -64,6 +65,44 @@ struct FatalBound {
   double upper{0.0};
 };
 
+/// Online identification of [A B] and F (SPEC §5). Runs whenever a safety filter needs it, or
+/// on its own when enabled.
+struct SysidSpec {
+  bool enabled{false};
+  sysid::IdentifierOptions options;
+  int record_every{10};  ///< steps between recorded estimates
+};
+
+/// Closeness (ergodicity) states and their δ (SPEC §6), by name or glob pattern.
+struct ClosenessRange {
+  std::vector<std::string> states;
+  double delta{0.2};
+};
+
+enum class LastResortSpec { kBackupGain, kZeroInput, kPassThrough };
+
+/// SHERPA (SPEC §6; thesis Table 8.2 defaults).
+struct SherpaSpec {
+  std::vector<std::string> restricted;       ///< RSS; each needs a fatal bound
+  std::vector<double> sensor_reach{0.1};     ///< one or per restricted state
+  std::vector<ClosenessRange> closeness;
+  int h_min{16};
+  int h_max{21};
+  int backup_tries{10};
+  int action_tries{10};
+  int max_backups{10};
+  double perturbation{0.15};
+  double random_probability{0.1};
+  bool keep_excitation{false};
+  double excitation_sigmas{3.0};  ///< excitation interval = mean ± this · std (Gaussian PE)
+  bool noise_in_initial{true};
+  double noise_sigmas{3.0};       ///< initial interval = measurement ± this · noise std
+  bool include_supervisor{true};
+  LastResortSpec last_resort{LastResortSpec::kBackupGain};
+};
+struct NoSafety {};
+using SafetySpec = std::variant<NoSafety, SherpaSpec>;
+
 enum class NewEntries { kIdentity, kZero };
 
 /// How a stage's initial kernel is formed from the previous stage's (SPEC §7).
@@ -94,6 +133,8 @@ struct StageSpec {
   SupervisorSpec supervisor;
   std::vector<FatalBound> fatal_bounds;
   TransferSpec transfer;
+  SysidSpec sysid;
+  SafetySpec safety;
   NewEntries initial_kernel{NewEntries::kIdentity};  ///< H0 = I or 0 (first stage, or no transfer)
   /// Steps per episode.
   std::int64_t steps() const { return static_cast<std::int64_t>(duration / dt + 0.5); }

@@ -10,8 +10,11 @@
 
 #include "agent/lqt_task.hpp"
 #include "agent/q_learner.hpp"
+#include "common/glob.hpp"
 #include "common/rng.hpp"
 #include "curriculum/kernel_transfer.hpp"
+#include "safety/sherpa.hpp"
+#include "sysid/least_squares_identifier.hpp"
 #include "signal/excitation.hpp"
 #include "signal/reference.hpp"
 
@@ -26,12 +29,6 @@ struct Overloaded : Ts... {
 template <class... Ts>
 Overloaded(Ts...) -> Overloaded<Ts...>;
 
-bool glob_match(const char* p, const char* s) {
-  if (*p == '\0') return *s == '\0';
-  if (*p == '*') return glob_match(p + 1, s) || (*s != '\0' && glob_match(p, s + 1));
-  if (*s == '\0') return false;
-  return (*p == '?' || *p == *s) && glob_match(p + 1, s + 1);
-}
 
 struct InitialSampler {
   Eigen::VectorXd lower, upper;
@@ -53,6 +50,67 @@ InitialSampler make_sampler(const std::vector<InitialRange>& ranges,
           s.upper(i) = range.upper;
         }
   return s;
+}
+
+std::vector<int> expand(const std::vector<std::string>& patterns, const std::vector<std::string>& names) {
+  std::vector<int> out;
+  for (std::size_t i = 0; i < names.size(); ++i)
+    for (const auto& pat : patterns)
+      if (glob_match(pat.c_str(), names[i].c_str())) {
+        out.push_back(static_cast<int>(i));
+        break;
+      }
+  return out;
+}
+
+safety::SherpaParams sherpa_params(const SherpaSpec& sh, const StageSpec& spec, const agent::LqtTask& task,
+                                   const signal::Saturation& sat, const Eigen::VectorXd& noise_mean,
+                                   const Eigen::VectorXd& noise_std) {
+  safety::SherpaParams p;
+  const Eigen::Index nx = task.n + task.p;
+  const Eigen::VectorXd reach = signal::broadcast(sh.sensor_reach, static_cast<Eigen::Index>(sh.restricted.size()), "safety.sensor_reach");
+  p.fss_lower.resize(static_cast<Eigen::Index>(sh.restricted.size()));
+  p.fss_upper.resizeLike(p.fss_lower);
+  for (std::size_t i = 0; i < sh.restricted.size(); ++i) {
+    p.restricted.push_back(plant::index_of(task.X_names, sh.restricted[i]));
+    for (const auto& b : spec.fatal_bounds)
+      if (b.state == sh.restricted[i]) {
+        p.fss_lower(static_cast<Eigen::Index>(i)) = b.lower;
+        p.fss_upper(static_cast<Eigen::Index>(i)) = b.upper;
+      }
+  }
+  p.reach = reach;
+  std::vector<double> delta;
+  for (const auto& c : sh.closeness)
+    for (int idx : expand(c.states, task.X_names))
+      if (std::find(p.closeness.begin(), p.closeness.end(), idx) == p.closeness.end()) {
+        p.closeness.push_back(idx);
+        delta.push_back(c.delta);
+      }
+  p.delta = Eigen::Map<const Eigen::VectorXd>(delta.data(), static_cast<Eigen::Index>(delta.size()));
+  p.h_min = sh.h_min;
+  p.h_max = sh.h_max;
+  p.backup_tries = sh.backup_tries;
+  p.action_tries = sh.action_tries;
+  p.max_backups = sh.max_backups;
+  p.perturbation = sh.perturbation;
+  p.random_probability = sh.random_probability;
+  p.keep_excitation = sh.keep_excitation;
+  p.excitation_mean = Eigen::VectorXd::Zero(task.m);
+  p.excitation_radius = Eigen::VectorXd::Zero(task.m);
+  if (const auto* g = std::get_if<signal::GaussianExcitation>(&spec.excitation)) {
+    p.excitation_mean = signal::broadcast(g->mean, task.m, "excitation.mean");
+    p.excitation_radius = sh.excitation_sigmas * signal::broadcast(g->std, task.m, "excitation.std");
+  }
+  p.noise_in_initial = sh.noise_in_initial;
+  p.noise_radius = Eigen::VectorXd::Zero(nx);
+  p.noise_radius.head(task.n) = noise_mean.cwiseAbs() + sh.noise_sigmas * noise_std;
+  p.include_supervisor = sh.include_supervisor;
+  p.last_resort = static_cast<safety::LastResort>(static_cast<int>(sh.last_resort));
+  p.u_lower = sat.lower;
+  p.u_upper = sat.upper;
+  p.agent_rows = task.agent_inputs;
+  return p;
 }
 
 }  // namespace
@@ -218,9 +276,9 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
   auto excitation = signal::make_excitation(
       learning ? spec.excitation : signal::ExcitationParams{signal::NoExcitation{}}, m, spec.dt,
       stream_seed(seed, si, Stream::kExcitation));
-  signal::MeasurementNoise noise(signal::broadcast(spec.noise.mean, n, "noise.mean"),
-                                 signal::broadcast(spec.noise.std, n, "noise.std"),
-                                 stream_seed(seed, si, Stream::kMeasurementNoise));
+  const Eigen::VectorXd noise_mean = signal::broadcast(spec.noise.mean, n, "noise.mean");
+  const Eigen::VectorXd noise_std = signal::broadcast(spec.noise.std, n, "noise.std");
+  signal::MeasurementNoise noise(noise_mean, noise_std, stream_seed(seed, si, Stream::kMeasurementNoise));
   signal::Saturation sat;
   const double inf = std::numeric_limits<double>::infinity();
   sat.lower = spec.bounds.lower.empty() ? Eigen::VectorXd::Constant(m, -inf)
@@ -233,6 +291,33 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
   for (const auto& fb : spec.fatal_bounds)
     fss.push_back({plant::index_of(model.state_names, fb.state), {fb.lower, fb.upper}});
 
+  // Identification and the safety filter (SPEC §5–6).
+  const auto* sherpa_spec = std::get_if<SherpaSpec>(&spec.safety);
+  std::unique_ptr<sysid::LeastSquaresIdentifier> ident;
+  if (sherpa_spec != nullptr || spec.sysid.enabled)
+    ident = std::make_unique<sysid::LeastSquaresIdentifier>(spec.sysid.options, n, m, p);
+  std::unique_ptr<safety::SafetyFilter> filter;
+  if (sherpa_spec != nullptr) {
+    const auto params = sherpa_params(*sherpa_spec, spec, task, sat, noise_mean, noise_std);
+    for (int r : params.restricted) rec.restricted_names.push_back(task.X_names[static_cast<std::size_t>(r)]);
+    filter = std::make_unique<safety::Sherpa>(params, stream_seed(seed, si, Stream::kSafety));
+  } else {
+    filter = std::make_unique<safety::PassThrough>();
+  }
+  const auto* sherpa = dynamic_cast<const safety::Sherpa*>(filter.get());
+  interval::IntervalModel imodel{Eigen::MatrixXd::Zero(nx, nx), Eigen::MatrixXd::Zero(nx, nx),
+                                 Eigen::MatrixXd::Zero(nx, m), Eigen::MatrixXd::Zero(nx, m)};
+  const Eigen::MatrixXd A_true = model.A, B_true = model.B, F_true = reference.F();
+  if (ident) {
+    for (const char* mat : {"A", "B", "F"}) {
+      const Eigen::Index rows = mat[0] == 'F' ? p : n;
+      const Eigen::Index cols = mat[0] == 'A' ? n : (mat[0] == 'B' ? m : p);
+      for (Eigen::Index i = 0; i < rows; ++i)
+        for (Eigen::Index j = 0; j < cols; ++j)
+          rec.sysid_names.push_back(fmt::format("{}[{},{}]", mat, i, j));
+    }
+  }
+
   const std::int64_t per_episode = spec.steps();
   const std::int64_t total = per_episode * spec.episodes;
   rec.t.resize(total);
@@ -244,6 +329,19 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
   rec.u_agent.resize(total, m);
   rec.cost.resize(total);
   rec.safety_mode.assign(static_cast<std::size_t>(total), -1);
+  const auto nr = static_cast<Eigen::Index>(rec.restricted_names.size());
+  rec.sss_lower.resize(total, nr);
+  rec.sss_upper.resize(total, nr);
+  rec.backup_steps_left.assign(static_cast<std::size_t>(total), 0);
+  rec.candidates_tried.assign(static_cast<std::size_t>(total), 0);
+  rec.backup_index.assign(static_cast<std::size_t>(total), -1);
+  const int record_every = std::max(1, spec.sysid.record_every);
+  const auto nparams = static_cast<Eigen::Index>(rec.sysid_names.size());
+  const std::int64_t sysid_capacity = ident ? total / record_every + 1 : 0;
+  rec.sysid_estimate.resize(sysid_capacity, nparams);
+  rec.sysid_bound.resize(sysid_capacity, nparams);
+  rec.sysid_t.reserve(static_cast<std::size_t>(sysid_capacity));
+  rec.sysid_coverage.reserve(static_cast<std::size_t>(sysid_capacity));
   rec.updates.reserve(static_cast<std::size_t>(total / learner.epoch_length() + 1));
 
   plant::Plant plant(model);
@@ -251,7 +349,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
   Eigen::VectorXd x0(n), y(nx), y_next(nx), r(p), r_next(p), u(m), e(m), u_a(ma), Ky(ma);
   Eigen::VectorXd err(static_cast<Eigen::Index>(spec.task.errors.size()));
   Eigen::VectorXd sq_err = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(tracking_rows.size()));
-  Eigen::MatrixXd K_full(m, nx);
+  Eigen::MatrixXd K_full = agent::full_gain(task, learner.K(), rec.supervisor_K);
   const Eigen::MatrixXd& F = reference.F();
   const Eigen::MatrixXd& Q1 = task.Q1;
   const Eigen::MatrixXd& R = task.R;
@@ -301,6 +399,17 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
       u += e;
       rec.u_agent.row(k) = u.transpose();
       sat.apply(u);
+      filter->observe(y);
+      const safety::Decision decision = filter->filter(safety::StepInput{y, K_full, e}, u);
+      rec.safety_mode[static_cast<std::size_t>(k)] = static_cast<std::int8_t>(decision.mode);
+      rec.backup_steps_left[static_cast<std::size_t>(k)] = decision.backup_steps_left;
+      rec.candidates_tried[static_cast<std::size_t>(k)] = decision.candidates_tried;
+      rec.backup_index[static_cast<std::size_t>(k)] = decision.backup_index;
+      if (decision.intervened()) ++rec.metrics.interventions;
+      if (sherpa != nullptr) {
+        rec.sss_lower.row(k) = sherpa->safe_set().lower().transpose();
+        rec.sss_upper.row(k) = sherpa->safe_set().upper().transpose();
+      }
       for (Eigen::Index i = 0; i < ma; ++i) u_a(i) = u(agent_in[static_cast<std::size_t>(i)]);
       const double cost = y.dot(Q1 * y) + u_a.dot(R * u_a);
 
@@ -315,6 +424,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
         const double v = plant.state()(idx);
         if (v <= b.first || v >= b.second) {
           ++rec.metrics.fss_entries;
+          if (decision.mode == safety::Mode::kInactive) ++rec.metrics.fss_entries_unfiltered;
           break;
         }
       }
@@ -334,8 +444,46 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
       noise.apply(plant.state(), y_next.head(n));
       y_next.tail(p) = r;
 
+      if (ident) {
+        const bool valid = ident->observe(y.head(n), u, y_next.head(n), y.tail(p), y_next.tail(p));
+        const sysid::UncertainModel& est = ident->model();
+        if (valid) {
+          if (rec.metrics.first_model_time < 0)
+            rec.metrics.first_model_time = static_cast<double>(s + 1) * spec.dt;
+          imodel.Tc.topLeftCorner(n, n) = est.A;
+          imodel.Tc.bottomRightCorner(p, p) = est.F;
+          imodel.Tr.topLeftCorner(n, n) = est.dA;
+          imodel.Tr.bottomRightCorner(p, p) = est.dF;
+          imodel.Bc.topRows(n) = est.B;
+          imodel.Br.topRows(n) = est.dB;
+          filter->set_model(imodel);
+        }
+        if (k % record_every == 0 && rec.sysid_rows < sysid_capacity) {
+          const std::int64_t row = rec.sysid_rows++;
+          rec.sysid_t.push_back(static_cast<double>(s + 1) * spec.dt);
+          if (valid) {
+            Eigen::Index c = 0;
+            for (const Eigen::MatrixXd* M : {&est.A, &est.B, &est.F})
+              for (Eigen::Index i = 0; i < M->rows(); ++i)
+                for (Eigen::Index j = 0; j < M->cols(); ++j) rec.sysid_estimate(row, c++) = (*M)(i, j);
+            c = 0;
+            for (const Eigen::MatrixXd* M : {&est.dA, &est.dB, &est.dF})
+              for (Eigen::Index i = 0; i < M->rows(); ++i)
+                for (Eigen::Index j = 0; j < M->cols(); ++j) rec.sysid_bound(row, c++) = (*M)(i, j);
+            rec.sysid_coverage.push_back(sysid::coverage(est, A_true, B_true, F_true));
+          } else {
+            rec.sysid_estimate.row(row).setConstant(std::numeric_limits<double>::quiet_NaN());
+            rec.sysid_bound.row(row).setConstant(std::numeric_limits<double>::quiet_NaN());
+            rec.sysid_coverage.push_back(std::numeric_limits<double>::quiet_NaN());
+          }
+        }
+      }
+
       const auto outcome = learner.observe(y, u_a, cost, y_next);
-      if (outcome.attempted()) record_update(static_cast<double>(s + 1) * spec.dt, outcome);
+      if (outcome.attempted()) {
+        record_update(static_cast<double>(s + 1) * spec.dt, outcome);
+        if (outcome.updated()) K_full = agent::full_gain(task, learner.K(), rec.supervisor_K);
+      }
       y.swap(y_next);
 
       if (!plant.state().allFinite() || plant.state().cwiseAbs().maxCoeff() > ctx.divergence_limit) {
@@ -353,7 +501,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
 
   // Metrics (SPEC §4, §9).
   StageMetrics& mt = rec.metrics;
-  K_full = agent::full_gain(task, learner.K(), rec.supervisor_K);
+  if (ident && ident->model().valid) mt.sysid_coverage = sysid::coverage(ident->model(), A_true, B_true, F_true);
   mt.closed_loop_radius = agent::closed_loop_radius(task, K_full);
   mt.stabilising = mt.closed_loop_radius < 1.0;
   mt.gain_error = optimum.ok() ? gain_error(learner.K(), optimum.K) : std::numeric_limits<double>::quiet_NaN();

@@ -255,6 +255,9 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
   w.attr(g, "gain_error", m.gain_error);
   w.attr(g, "fss_entries", m.fss_entries);
   w.attr(g, "interventions", m.interventions);
+  w.attr(g, "fss_entries_unfiltered", m.fss_entries_unfiltered);
+  w.attr(g, "first_model_time", m.first_model_time);
+  w.attr(g, "sysid_coverage", m.sysid_coverage);
   w.attr(g, "tracking_rmse", m.tracking_rmse);
   w.attr(g, "wall_seconds", m.wall_seconds);
   w.attr(g, "closed_loop_radius", m.closed_loop_radius);
@@ -310,15 +313,26 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
     const std::vector<std::int8_t> inactive(s.safety_mode.empty() ? N : 0, std::int8_t{-1});
     const std::int8_t* mode = s.safety_mode.empty() ? inactive.data() : s.safety_mode.data();
     w.dataset(safety, "mode", H5T_STD_I8LE, H5T_NATIVE_INT8, {N}, mode);
-    // Placeholders until the safety filter exists: N x 0 keeps the rank readers expect.
-    w.dataset(safety, "sss_lower", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N, 0}, nullptr);
-    w.dataset(safety, "sss_upper", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N, 0}, nullptr);
+    w.attr(safety, "restricted_names", s.restricted_names);
+    const auto r = static_cast<hsize_t>(s.restricted_names.size());
+    const bool have = s.sss_lower.rows() >= s.steps && s.sss_lower.cols() == static_cast<Eigen::Index>(r);
+    w.dataset(safety, "sss_lower", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N, have ? r : 0}, have ? s.sss_lower.data() : nullptr);
+    w.dataset(safety, "sss_upper", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N, have ? r : 0}, have ? s.sss_upper.data() : nullptr);
+    const bool steps_ok = s.backup_steps_left.size() >= static_cast<std::size_t>(s.steps);
+    const std::vector<std::int32_t> none(steps_ok ? 0 : N, 0);
+    w.dataset(safety, "backup_steps_left", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.backup_steps_left.data() : none.data());
+    w.dataset(safety, "candidates_tried", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.candidates_tried.data() : none.data());
+    w.dataset(safety, "backup_index", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.backup_index.data() : none.data());
   }
   {
     const Group sysid = w.group(g, "sysid");
-    w.dataset(sysid, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {0}, nullptr);
-    w.dataset(sysid, "estimate", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {0, 0, 0}, nullptr);
-    w.dataset(sysid, "bound", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {0, 0, 0}, nullptr);
+    const auto S = static_cast<hsize_t>(s.sysid_rows);
+    const auto P = static_cast<hsize_t>(s.sysid_names.size());
+    w.attr(sysid, "parameter_names", s.sysid_names);
+    w.dataset(sysid, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S}, s.sysid_t.data());
+    w.dataset(sysid, "estimate", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S, P}, s.sysid_estimate.data());
+    w.dataset(sysid, "bound", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S, P}, s.sysid_bound.data());
+    w.dataset(sysid, "coverage", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S}, s.sysid_coverage.data());
   }
 }
 

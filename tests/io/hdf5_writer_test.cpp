@@ -392,8 +392,10 @@ TEST_CASE("write_hdf5 writes the SPEC section 9 layout", "[io]") {
     CHECK(read_doubles(f, "/stages/0/safety/sss_lower").dims == Dims{4, 0});
     CHECK(read_doubles(f, "/stages/0/safety/sss_upper").dims == Dims{4, 0});
     CHECK(read_doubles(f, "/stages/1/sysid/t").dims == Dims{0});
-    CHECK(read_doubles(f, "/stages/1/sysid/estimate").dims == Dims{0, 0, 0});
-    CHECK(read_doubles(f, "/stages/1/sysid/bound").dims == Dims{0, 0, 0});
+    // No identification in this record: S = 0 rows of 0 parameters.
+    CHECK(read_doubles(f, "/stages/1/sysid/estimate").dims == Dims{0, 0});
+    CHECK(read_doubles(f, "/stages/1/sysid/bound").dims == Dims{0, 0});
+    CHECK(read_doubles(f, "/stages/1/sysid/coverage").dims == Dims{0});
   }
 }
 

@@ -1,0 +1,119 @@
+#include "interval/propagation.hpp"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace scl::interval {
+
+namespace detail {
+void throw_invalid(const std::string& what) { throw std::invalid_argument(what); }
+void throw_logic(const std::string& what) { throw std::logic_error(what); }
+}  // namespace detail
+
+namespace {
+
+constexpr const char* kSetModel = "interval::Propagator::set_model";
+
+std::string shape(const Eigen::MatrixXd& M) { return std::to_string(M.rows()) + "x" + std::to_string(M.cols()); }
+
+void expect_shape(const char* name, const Eigen::MatrixXd& M, Eigen::Index rows, Eigen::Index cols) {
+  if (M.rows() != rows || M.cols() != cols)
+    throw std::invalid_argument(std::string(kSetModel) + ": " + name + " is " + shape(M) + ", expected " +
+                                std::to_string(rows) + "x" + std::to_string(cols));
+}
+
+// Finite entries; radii also >= 0.
+void expect_values(const char* name, const Eigen::MatrixXd& M, bool radius) {
+  for (Eigen::Index j = 0; j < M.cols(); ++j)
+    for (Eigen::Index i = 0; i < M.rows(); ++i) {
+      const double v = M(i, j);
+      if (!std::isfinite(v) || (radius && v < 0.0))
+        throw std::invalid_argument(std::string(kSetModel) + ": " + name + "(" + std::to_string(i) + "," +
+                                    std::to_string(j) + ") = " + std::to_string(v) + ", expected a finite value" +
+                                    (radius ? " >= 0" : ""));
+    }
+}
+
+}  // namespace
+
+RoundingConstants rounding_constants(Eigen::Index nx, Eigen::Index m) {
+  if (nx < 0 || m < 0) throw std::invalid_argument("interval::rounding_constants: negative size");
+  constexpr double kUnitRoundoff = 0x1p-53;
+  const double k = 2.0 * static_cast<double>(nx) + 3.0 * static_cast<double>(m) + 8.0;
+  if (k * kUnitRoundoff >= 1e-3) throw std::invalid_argument("interval::rounding_constants: sizes too large");
+  RoundingConstants rc;
+  rc.k = static_cast<int>(k);
+  const double ku = k * kUnitRoundoff;  // exact: an integer times a power of two
+  rc.gamma = ku / (1.0 - ku);
+  rc.phi = 1.0 + 4.0 * rc.gamma;
+  rc.psi = 8.0 * rc.gamma;
+  rc.eta = 1e-300 * k;
+  return rc;
+}
+
+Propagator::Propagator(Eigen::Index nx, Eigen::Index m, Eigen::Index max_horizon)
+    : nx_(nx), m_(m), max_horizon_(max_horizon) {
+  if (nx < 1 || m < 0 || max_horizon < 0)
+    throw std::invalid_argument("interval::Propagator: need nx >= 1, m >= 0, max_horizon >= 0; got " +
+                                std::to_string(nx) + ", " + std::to_string(m) + ", " + std::to_string(max_horizon));
+  rc_ = rounding_constants(nx, m);
+  u_lo_ = Eigen::VectorXd::Constant(m, -std::numeric_limits<double>::infinity());
+  u_hi_ = Eigen::VectorXd::Constant(m, std::numeric_limits<double>::infinity());
+  model_.Tc = Eigen::MatrixXd::Zero(nx, nx);
+  model_.Tr = Eigen::MatrixXd::Zero(nx, nx);
+  model_.Bc = Eigen::MatrixXd::Zero(nx, m);
+  model_.Br = Eigen::MatrixXd::Zero(nx, m);
+  for (auto* M : {&absTc_, &phiTr_, &A1_0_, &A2_0_, &Mc_, &Abar_, &A1_, &A2_}) M->setZero(nx, nx);
+  for (auto* M : {&absBc_, &A3_, &A4_, &A5_}) M->setZero(nx, m);
+  K_cache_.setZero(m, nx);
+  mask_.assign(static_cast<std::size_t>(m), 0);
+  cached_mask_.assign(static_cast<std::size_t>(m), 0);
+  rows_.assign(static_cast<std::size_t>(m), InputRow{0.0, 0.0, 0.0, 0.0});
+  tube_mid_.setZero(nx, max_horizon + 1);
+  tube_rad_.setZero(nx, max_horizon + 1);
+}
+
+void Propagator::set_model(const IntervalModel& model) {
+  expect_shape("Tc", model.Tc, nx_, nx_);
+  expect_shape("Tr", model.Tr, nx_, nx_);
+  expect_shape("Bc", model.Bc, nx_, m_);
+  expect_shape("Br", model.Br, nx_, m_);
+  expect_values("Tc", model.Tc, false);
+  expect_values("Tr", model.Tr, true);
+  expect_values("Bc", model.Bc, false);
+  expect_values("Br", model.Br, true);
+  model_.Tc = model.Tc;
+  model_.Tr = model.Tr;
+  model_.Bc = model.Bc;
+  model_.Br = model.Br;
+  // The inflated coefficients of proof step 4 (header comment); A1, A2 for L = ∅.
+  absTc_ = model_.Tc.cwiseAbs();
+  absBc_ = model_.Bc.cwiseAbs();
+  phiTr_ = rc_.phi * model_.Tr;
+  A1_0_ = rc_.phi * absTc_;
+  A2_0_ = phiTr_ + rc_.psi * absTc_;
+  A3_ = rc_.phi * absBc_;
+  A4_ = rc_.phi * model_.Br;
+  A5_ = rc_.psi * absBc_;
+  has_model_ = true;
+  cache_valid_ = false;
+}
+
+void Propagator::set_bounds(const Eigen::VectorXd& u_lo, const Eigen::VectorXd& u_hi) {
+  if (u_lo.size() != m_ || u_hi.size() != m_)
+    throw std::invalid_argument("interval::Propagator::set_bounds: bounds have " + std::to_string(u_lo.size()) +
+                                " and " + std::to_string(u_hi.size()) + " rows, expected " + std::to_string(m_));
+  for (Eigen::Index k = 0; k < m_; ++k) {
+    const double lo = u_lo(k), hi = u_hi(k);
+    if (!(lo <= hi) || lo == std::numeric_limits<double>::infinity() ||
+        hi == -std::numeric_limits<double>::infinity())
+      throw std::invalid_argument("interval::Propagator::set_bounds: input " + std::to_string(k) + ": [" +
+                                  std::to_string(lo) + ", " + std::to_string(hi) +
+                                  "], expected u_lo <= u_hi, u_lo < +inf, u_hi > -inf");
+  }
+  u_lo_ = u_lo;
+  u_hi_ = u_hi;
+}
+
+}  // namespace scl::interval

@@ -1,0 +1,445 @@
+#pragma once
+// Sound interval propagation of an uncertain discrete LTI model under linear policies with
+// saturation (SPEC §6; thesis §5.3.3 and App. A; Mannucci et al. 2018), for the SHERPA filter.
+//
+// Notation. Interval vectors are (mid, rad) pairs, rad >= 0: X ∈ [c ± r]. The model is
+// X+ = T X + B u, T = Tc + ΔT, B = Bc + ΔB, |ΔT| <= Tr, |ΔB| <= Br (IntervalModel). A policy is
+// u = sat(v), v = e − K X, e ∈ [e_mid ± e_rad] (a fresh e each step), sat the elementwise clamp
+// to [u_lo, u_hi]. |·|, <= and products of nonnegative quantities are elementwise.
+//
+// ENCLOSURE (exact arithmetic). Row k of v lies in [p_k ± q_k], p = e_mid − K c,
+// q = e_rad + |K| r. Let L be the rows with [p ± q] ⊆ [u_lo, u_hi] (there u = v for every X and e
+// in their boxes) and S the others, where sat is monotone, so u_k ∈ [a_k, b_k] =
+// [sat(p_k − q_k), sat(p_k + q_k)] ⊆ [w_k ± s_k] (a point at the bound if the row is entirely
+// beyond it). With Mc = Tc − Bc_L K_L (a point matrix), exactly
+//   X+ = Tc X + Bc u + ΔT X + ΔB u
+//      = Mc X + Bc_L e_L + Bc_S u_S + ΔT X + ΔB u                      (u_L = e_L − K_L X)
+//      = [Mc c + Bc_L e_mid_L + Bc_S w_S]                               =: mid'
+//        + Mc (X − c) + Bc_L (e_L − e_mid_L) + Bc_S (u_S − w_S) + ΔT X + ΔB u,
+// and the second line is bounded by
+//   rad' = |Mc| r + |Bc_L| e_rad_L + |Bc_S| s_S + Tr (|c| + r) + Br μ,
+// μ_k >= max |u_k| (μ_k = |p_k| + q_k on L, max(|a_k|, |b_k|) on S). The nominal closed loop
+// Mc keeps the dependency between X and u = −K X; the uncertain part ΔB u is bounded through the
+// input interval. This radius is never larger than the decoupled one of SPEC §6 (the same with
+// |Mc| r + |Bc_L| e_rad_L replaced by |Tc| r + |Bc_L| q_L >= it), nor than the closed-loop form
+// with M = T − B_L K_L as an interval matrix of radius Tr + Br_L |K_L| (which bounds ΔB_L v_L by
+// Br_L (|K_L| (|c| + r) + |e_mid_L| + e_rad_L) >= Br_L (|p_L| + q_L)). The decoupled step()
+// (caller-given input box) is the case L = ∅, Mc = Tc, [w ± s] = the given box. By induction every
+// trajectory of every model in the bounds (a different one each step allowed), every initial state
+// in the initial box and every excitation sequence in its interval stays in the enclosures.
+//
+// SOUNDNESS IN FLOATING POINT. Model: IEEE binary64, round to nearest (checked at every call),
+// gradual underflow, no overflow; u = 2⁻⁵³, η₀ = 2⁻¹⁰⁷⁵. Facts used:
+//  (F1) a sum of N products of floats, evaluated in any order, with or without FMA, is within
+//       γ_N Σ|a_i b_i| + 2Nη₀ of its exact value, γ_N = Nu/(1 − Nu) (Higham, Accuracy and
+//       Stability of Numerical Algorithms, 2nd ed., §3.1, plus the underflow term of §2.1); on
+//       nonnegative data the computed value is >= (1 − γ_N) times the exact one minus 2Nη₀;
+//  (F2) a single operation ŷ = fl(y) satisfies next_down(ŷ) <= y <= next_up(ŷ);
+//  (F3) abs, min, max, negation and comparisons are exact.
+// Constants (RoundingConstants): k = 2nx + 3m + 8 exceeds the number of terms of every sum below,
+// γ = γ_k >= 13u, φ = fl(1 + 4γ), ψ = fl(8γ), η = 1e-300 k. Steps of the proof:
+//  1. Input rows. p̂ = fl(e_mid − K c) is within γP + ν of p, P = |e_mid| + |K||c| (F1);
+//     d̂ = fl(fl(φ fl(q) + ψ fl(P)) + η) >= q + γP + ν (F1: the computed q, P are >= (1 − γ)
+//     times the exact ones, and φ(1 − γ)(1 − u)³ >= 1, ψ(1 − γ)(1 − u)³ >= γ);
+//     [lo, hi] = [next_down(fl(p̂ − d̂)), next_up(fl(p̂ + d̂))] contains v rigorously (F2). L, a, b
+//     and μ = max(|lo|, |hi|) or max(|a|, |b|) are exact from lo, hi (F3); w = fl(a/2 + b/2),
+//     s = max(next_up(fl(b − w)), next_up(fl(w − a))) give [w ± s] ⊇ [a, b] (F2).
+//  2. Mĉ = fl(Tc − Bc_L K_L) has |Mĉ − Mc| <= γĀ + ν, Ā = |Tc| + |Bc_L||K_L| (F1), so X+ has the
+//     exact decomposition above with Mĉ for Mc plus (Mc − Mĉ) X, bounded by (γĀ + ν)(|c| + r).
+//  3. m̂ = fl(Mĉ c + Bc ω) (ω = e_mid on L, w on S) is within γ(|Mĉ||c| + |Bc||ω|) + ν of its
+//     exact value (F1), and |Mĉ| <= (1 + γ)Ā + ν. Collecting 1–3 (ρ = e_rad on L, s on S):
+//       |X+ − m̂| <= R := |Mĉ| r + (Tr + 3γĀ)(|c| + r) + |Bc| ρ + Br μ + γ|Bc| (|ω| + ρ) + ν'.
+//  4. The code evaluates rad' = fl(A1 r + A2 ĉr + A3 ρ + A4 μ + A5 α) then adds
+//     η (1 + Σĉr + Σμ + Σα), where ĉr = fl(|c| + r), α = fl(|ω| + ρ), A1 = fl(φ|Mĉ|),
+//     A2 = fl(fl(φTr) + fl(ψ fl(Ā))), A3 = fl(φ|Bc|), A4 = fl(φBr), A5 = fl(ψ|Bc|). Each Ai is
+//     >= (1 + 2γ) times its coefficient in R (minus underflow), because (1 − u)³φ >= 1 + 2γ and
+//     (1 − γ)(1 − u)²ψ >= 3γ(1 + 2γ); the sum and the roundings of ĉr, α (and of μ in step())
+//     and of the final addition lose at most a factor (1 − γ)(1 − u)³, and
+//     (1 + 2γ)(1 − γ)(1 − u)³ >= 1 since γ >= 13u. Every underflow term (ν, ν' and those of the
+//     Ai) is below 2⁻¹⁰⁶⁵ k (1 + ‖|c| + r‖₁ + ‖μ‖₁ + ‖α‖₁), which the η term exceeds by a factor
+//     of more than 10²⁰.
+// Hence, for finite outputs, [m̂ ± rad'] contains X+ in exact real arithmetic: the enclosures are
+// sound under rounding. Every margin above has slack of at least γ/2; the inflation costs a
+// relative ~8γ ≈ 2e-14 (nx = 8, m = 3) of the magnitudes per step. An overflow shows up as an
+// infinite or NaN entry; treat such an enclosure as unbounded. -ffast-math, x87 excess precision
+// and a changed rounding mode void the argument (the first two are rejected at compile time, the
+// last throws). Compare enclosures with other bounds through inf()/sup() (F2), not fl(mid ± rad).
+#include <Eigen/Core>
+#include <algorithm>
+#include <cfenv>
+#include <cfloat>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include "interval/interval_model.hpp"
+
+#if defined(__FAST_MATH__)
+#error "scl::interval: the enclosures are proven for IEEE arithmetic; do not build with -ffast-math"
+#endif
+#if !defined(FLT_EVAL_METHOD) || FLT_EVAL_METHOD != 0
+#error "scl::interval: needs FLT_EVAL_METHOD == 0 (no excess precision, e.g. SSE2 rather than x87)"
+#endif
+
+namespace scl::interval {
+
+static_assert(std::numeric_limits<double>::is_iec559, "scl::interval needs IEEE binary64");
+
+/// The next double above / below x (fact F2 in the header comment).
+inline double next_up(double x) { return std::nextafter(x, std::numeric_limits<double>::infinity()); }
+inline double next_down(double x) { return std::nextafter(x, -std::numeric_limits<double>::infinity()); }
+
+/// Rigorous ends of [mid ± rad]: inf(mid, rad) <= mid − rad and sup(mid, rad) >= mid + rad in
+/// exact arithmetic (fl(mid − rad) alone may lie half an ulp inside).
+inline double inf(double mid, double rad) { return next_down(mid - rad); }
+inline double sup(double mid, double rad) { return next_up(mid + rad); }
+
+/// Whether [mid ± rad] ⊆ [lo, hi] holds for sure (rigorous ends; false on NaN).
+inline bool box_inside(const Eigen::Ref<const Eigen::VectorXd>& mid,
+                       const Eigen::Ref<const Eigen::VectorXd>& rad,
+                       const Eigen::Ref<const Eigen::VectorXd>& lo,
+                       const Eigen::Ref<const Eigen::VectorXd>& hi) {
+  for (Eigen::Index i = 0; i < mid.size(); ++i)
+    if (!(inf(mid(i), rad(i)) >= lo(i) && sup(mid(i), rad(i)) <= hi(i))) return false;
+  return true;
+}
+
+/// Constants of the rounding-error bound (header comment, "Soundness in floating point").
+struct RoundingConstants {
+  int k{0};           ///< 2 nx + 3 m + 8: more than the terms of any sum in one step
+  double gamma{0.0};  ///< γ_k = k u / (1 − k u), u = 2⁻⁵³
+  double phi{1.0};    ///< fl(1 + 4γ): relative inflation of every radius coefficient
+  double psi{0.0};    ///< fl(8γ): weight of the magnitudes that bound rounding errors
+  double eta{0.0};    ///< 1e-300 k: absolute term covering underflow
+};
+/// @throws std::invalid_argument if nx < 0, m < 0 or the sizes are absurd (k u >= 1e-3).
+RoundingConstants rounding_constants(Eigen::Index nx, Eigen::Index m);
+
+/// Interval projections of one uncertain model: an immutable model (set_model, set_bounds) and a
+/// workspace sized once. step(), policy_input() and project() do not allocate; project() is not
+/// reentrant (one Propagator per thread). Pass plain contiguous vectors and matrices: an
+/// Eigen::Ref of a strided expression is copied by the caller before the call.
+class Propagator {
+ public:
+  /// Workspace for nx states, m inputs and projections of up to max_horizon steps. No model yet;
+  /// no saturation (bounds ±inf). @throws std::invalid_argument if nx < 1, m < 0 or max_horizon < 0.
+  Propagator(Eigen::Index nx, Eigen::Index m, Eigen::Index max_horizon);
+
+  /// Caches |Tc|, |Bc| and the inflated radius coefficients; may allocate.
+  /// @throws std::invalid_argument on wrong shapes, non-finite entries or negative radii.
+  void set_model(const IntervalModel& model);
+  /// Saturation bounds (±inf allowed). @throws std::invalid_argument on wrong sizes, NaN,
+  /// u_lo > u_hi, u_lo = +inf or u_hi = −inf.
+  void set_bounds(const Eigen::VectorXd& u_lo, const Eigen::VectorXd& u_hi);
+
+  /// One step with an interval input u ∈ [u_mid ± u_rad] (already saturated by the caller):
+  /// the decoupled enclosure. Outputs must not overlap inputs. Does not allocate.
+  /// @throws std::invalid_argument on wrong sizes, negative radii or overlapping outputs,
+  /// std::logic_error without a model or in a non-default rounding mode.
+  void step(const Eigen::Ref<const Eigen::VectorXd>& x_mid, const Eigen::Ref<const Eigen::VectorXd>& x_rad,
+            const Eigen::Ref<const Eigen::VectorXd>& u_mid, const Eigen::Ref<const Eigen::VectorXd>& u_rad,
+            Eigen::Ref<Eigen::VectorXd> out_mid, Eigen::Ref<Eigen::VectorXd> out_rad) const;
+
+  /// The saturated input box of the policy (K: m x nx, e ∈ [e_mid ± e_rad]) over the state box,
+  /// every row independently: u_k ∈ [u_mid_k ± u_rad_k] for every X and e (rigorous). With step()
+  /// this is the decoupled propagation of SPEC §6. Does not allocate. @throws as step().
+  void policy_input(const Eigen::Ref<const Eigen::MatrixXd>& K, const Eigen::Ref<const Eigen::VectorXd>& e_mid,
+                    const Eigen::Ref<const Eigen::VectorXd>& e_rad, const Eigen::Ref<const Eigen::VectorXd>& x_mid,
+                    const Eigen::Ref<const Eigen::VectorXd>& x_rad, Eigen::Ref<Eigen::VectorXd> u_mid,
+                    Eigen::Ref<Eigen::VectorXd> u_rad) const;
+
+  /// Projects the policy (K: m x nx, e_mid, e_rad) from [x_mid ± x_rad] for `horizon` steps with
+  /// the closed-loop enclosure; after each step j (1..horizon) calls visit(j, mid, rad) (arguments
+  /// convertible from const Eigen::Ref<const Eigen::VectorXd>&) with the enclosure of X_j and
+  /// stops early if visit returns false (a visit returning void never stops). Returns the number
+  /// of steps computed (the j at which visit stopped, else horizon); the enclosures stay
+  /// available through mid(j), rad(j). Does not allocate.
+  /// @throws std::invalid_argument on wrong sizes, negative radii or horizon outside
+  /// [0, max_horizon], std::logic_error without a model or in a non-default rounding mode.
+  template <class Visit>
+  int project(const Eigen::Ref<const Eigen::MatrixXd>& K, const Eigen::Ref<const Eigen::VectorXd>& e_mid,
+              const Eigen::Ref<const Eigen::VectorXd>& e_rad, const Eigen::Ref<const Eigen::VectorXd>& x_mid,
+              const Eigen::Ref<const Eigen::VectorXd>& x_rad, int horizon, Visit&& visit);
+
+  Eigen::Index nx() const { return nx_; }
+  Eigen::Index m() const { return m_; }
+  Eigen::Index max_horizon() const { return max_horizon_; }
+  bool has_model() const { return has_model_; }
+  const IntervalModel& model() const { return model_; }
+  const Eigen::VectorXd& u_lo() const { return u_lo_; }
+  const Eigen::VectorXd& u_hi() const { return u_hi_; }
+  const RoundingConstants& rounding() const { return rc_; }
+  /// Enclosure of X_j from the last project(), j = 0 (the initial box) .. steps computed.
+  Eigen::MatrixXd::ConstColXpr mid(Eigen::Index j) const { return tube_mid_.col(j); }
+  Eigen::MatrixXd::ConstColXpr rad(Eigen::Index j) const { return tube_rad_.col(j); }
+  /// Times the last project() rebuilt its closed-loop matrices (the set L of unsaturated rows
+  /// changed, or K or the model differ from the previous call).
+  int last_rebuilds() const { return last_rebuilds_; }
+
+ private:
+  struct InputRow {
+    double mid, rad;  ///< ω, ρ: the box of e_k (rows in L) or of u_k (rows in S)
+    double mag;       ///< μ >= max |u_k|
+    double abs;       ///< α = fl(|ω| + ρ)
+  };
+
+  void require_ready(const char* where) const;
+  void check_state(const char* where, const Eigen::Ref<const Eigen::VectorXd>& x_mid,
+                   const Eigen::Ref<const Eigen::VectorXd>& x_rad) const;
+  void check_policy(const char* where, const Eigen::Ref<const Eigen::MatrixXd>& K,
+                    const Eigen::Ref<const Eigen::VectorXd>& e_mid, const Eigen::Ref<const Eigen::VectorXd>& e_rad) const;
+  /// Rigorous [lo, hi] ∋ e_k − K_k X for every X ∈ [c ± r], e_k ∈ [em ± er] (proof step 1).
+  void presaturation(const Eigen::Ref<const Eigen::MatrixXd>& K, Eigen::Index k, double em, double er,
+                     const Eigen::Ref<const Eigen::VectorXd>& c, const Eigen::Ref<const Eigen::VectorXd>& r,
+                     double* lo, double* hi) const;
+  /// [w ± s] ⊇ [a, b] = [sat(lo), sat(hi)] on row k.
+  void saturated_box(Eigen::Index k, double lo, double hi, double* a, double* b, double* w, double* s) const;
+  /// Mĉ, A1, A2 for the current mask_ and K (proof steps 2 and 4).
+  void rebuild(const Eigen::Ref<const Eigen::MatrixXd>& K);
+  /// m̂ and rad' from the box [c ± r], the closed-loop matrices and the input rows (proof 3–4).
+  template <class Inputs>
+  void enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
+               const Eigen::Ref<const Eigen::VectorXd>& c, const Eigen::Ref<const Eigen::VectorXd>& r,
+               const Inputs& input, Eigen::Ref<Eigen::VectorXd> out_mid, Eigen::Ref<Eigen::VectorXd> out_rad) const;
+
+  Eigen::Index nx_, m_, max_horizon_;
+  RoundingConstants rc_;
+  bool has_model_{false};
+  IntervalModel model_;
+  Eigen::VectorXd u_lo_, u_hi_;
+  // Cached from the model (set_model).
+  Eigen::MatrixXd absTc_, absBc_, phiTr_;
+  Eigen::MatrixXd A1_0_, A2_0_;     ///< A1, A2 for L = ∅ (Mĉ = Tc): step()
+  Eigen::MatrixXd A3_, A4_, A5_;    ///< φ|Bc|, φBr, ψ|Bc|
+  // Closed-loop cache for (model, K, L).
+  bool cache_valid_{false};
+  Eigen::MatrixXd K_cache_, Mc_, Abar_, A1_, A2_;
+  std::vector<char> mask_, cached_mask_;  ///< rows in L
+  std::vector<InputRow> rows_;
+  // Projection tube: column j is the enclosure of X_j.
+  Eigen::MatrixXd tube_mid_, tube_rad_;
+  int last_rebuilds_{0};
+};
+
+// ---- hot path (inline so that every caller's allocation checks see it) ----
+
+namespace detail {
+[[noreturn]] void throw_invalid(const std::string& what);
+[[noreturn]] void throw_logic(const std::string& what);
+inline bool overlaps(const double* a, Eigen::Index na, const double* b, Eigen::Index nb) {
+  if (na == 0 || nb == 0) return false;
+  const std::less<const double*> lt;
+  return lt(a, b + nb) && lt(b, a + na);
+}
+}  // namespace detail
+
+inline void Propagator::require_ready(const char* where) const {
+  if (!has_model_) detail::throw_logic(std::string(where) + ": no model (call set_model first)");
+  if (std::fegetround() != FE_TONEAREST)
+    detail::throw_logic(std::string(where) + ": the rounding mode must be round-to-nearest");
+}
+
+inline void Propagator::check_state(const char* where, const Eigen::Ref<const Eigen::VectorXd>& x_mid,
+                                    const Eigen::Ref<const Eigen::VectorXd>& x_rad) const {
+  if (x_mid.size() != nx_ || x_rad.size() != nx_)
+    detail::throw_invalid(std::string(where) + ": state box has " + std::to_string(x_mid.size()) + " and " +
+                          std::to_string(x_rad.size()) + " rows, expected " + std::to_string(nx_));
+  if (!(x_rad.array() >= 0.0).all()) detail::throw_invalid(std::string(where) + ": x_rad must be >= 0");
+}
+
+inline void Propagator::check_policy(const char* where, const Eigen::Ref<const Eigen::MatrixXd>& K,
+                                     const Eigen::Ref<const Eigen::VectorXd>& e_mid,
+                                     const Eigen::Ref<const Eigen::VectorXd>& e_rad) const {
+  if (K.rows() != m_ || K.cols() != nx_)
+    detail::throw_invalid(std::string(where) + ": K is " + std::to_string(K.rows()) + "x" + std::to_string(K.cols()) +
+                          ", expected " + std::to_string(m_) + "x" + std::to_string(nx_));
+  if (e_mid.size() != m_ || e_rad.size() != m_)
+    detail::throw_invalid(std::string(where) + ": excitation box has " + std::to_string(e_mid.size()) + " and " +
+                          std::to_string(e_rad.size()) + " rows, expected " + std::to_string(m_));
+  if (!(e_rad.array() >= 0.0).all()) detail::throw_invalid(std::string(where) + ": e_rad must be >= 0");
+}
+
+inline void Propagator::presaturation(const Eigen::Ref<const Eigen::MatrixXd>& K, Eigen::Index k, double em,
+                                      double er, const Eigen::Ref<const Eigen::VectorXd>& c,
+                                      const Eigen::Ref<const Eigen::VectorXd>& r, double* lo, double* hi) const {
+  double p = em, q = er, P = std::abs(em);
+  for (Eigen::Index j = 0; j < nx_; ++j) {
+    const double kj = K(k, j);
+    p -= kj * c(j);
+    q += std::abs(kj) * r(j);
+    P += std::abs(kj) * std::abs(c(j));
+  }
+  const double d = (rc_.phi * q + rc_.psi * P) + rc_.eta;
+  *lo = next_down(p - d);
+  *hi = next_up(p + d);
+}
+
+inline void Propagator::saturated_box(Eigen::Index k, double lo, double hi, double* a, double* b, double* w,
+                                      double* s) const {
+  *a = std::min(std::max(lo, u_lo_(k)), u_hi_(k));
+  *b = std::min(std::max(hi, u_lo_(k)), u_hi_(k));
+  if (*a == *b) {  // a point (the row is entirely beyond a bound): exact
+    *w = *a;
+    *s = 0.0;
+    return;
+  }
+  *w = 0.5 * *a + 0.5 * *b;
+  *s = std::max(next_up(*b - *w), next_up(*w - *a));
+}
+
+inline void Propagator::rebuild(const Eigen::Ref<const Eigen::MatrixXd>& K) {
+  const Eigen::MatrixXd& Tc = model_.Tc;
+  const Eigen::MatrixXd& Bc = model_.Bc;
+  Mc_ = Tc;
+  Abar_ = absTc_;
+  for (Eigen::Index k = 0; k < m_; ++k) {
+    if (!mask_[static_cast<std::size_t>(k)]) continue;
+    for (Eigen::Index j = 0; j < nx_; ++j) {
+      const double kj = K(k, j);
+      Mc_.col(j) -= kj * Bc.col(k);
+      Abar_.col(j) += std::abs(kj) * absBc_.col(k);
+    }
+  }
+  A1_ = rc_.phi * Mc_.cwiseAbs();
+  A2_ = phiTr_ + rc_.psi * Abar_;
+  std::copy(mask_.begin(), mask_.end(), cached_mask_.begin());
+  cache_valid_ = true;
+}
+
+template <class Inputs>
+void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
+                         const Eigen::Ref<const Eigen::VectorXd>& c, const Eigen::Ref<const Eigen::VectorXd>& r,
+                         const Inputs& input, Eigen::Ref<Eigen::VectorXd> out_mid,
+                         Eigen::Ref<Eigen::VectorXd> out_rad) const {
+  const Eigen::MatrixXd& Bc = model_.Bc;
+  out_mid.setZero();
+  out_rad.setZero();
+  double scale = 1.0;  // 1 + Σ(|c| + r) + Σμ + Σα, for the underflow term
+  for (Eigen::Index j = 0; j < nx_; ++j) {
+    const double cr = std::abs(c(j)) + r(j);
+    out_mid += c(j) * Mc.col(j);
+    out_rad += r(j) * A1.col(j) + cr * A2.col(j);
+    scale += cr;
+  }
+  for (Eigen::Index k = 0; k < m_; ++k) {
+    const InputRow w = input(k);
+    out_mid += w.mid * Bc.col(k);
+    out_rad += w.rad * A3_.col(k) + w.mag * A4_.col(k) + w.abs * A5_.col(k);
+    scale += w.mag + w.abs;
+  }
+  out_rad.array() += rc_.eta * scale;
+}
+
+inline void Propagator::step(const Eigen::Ref<const Eigen::VectorXd>& x_mid,
+                             const Eigen::Ref<const Eigen::VectorXd>& x_rad,
+                             const Eigen::Ref<const Eigen::VectorXd>& u_mid,
+                             const Eigen::Ref<const Eigen::VectorXd>& u_rad, Eigen::Ref<Eigen::VectorXd> out_mid,
+                             Eigen::Ref<Eigen::VectorXd> out_rad) const {
+  constexpr const char* kWhere = "interval::Propagator::step";
+  require_ready(kWhere);
+  check_state(kWhere, x_mid, x_rad);
+  if (u_mid.size() != m_ || u_rad.size() != m_)
+    detail::throw_invalid(std::string(kWhere) + ": input box has " + std::to_string(u_mid.size()) + " and " +
+                          std::to_string(u_rad.size()) + " rows, expected " + std::to_string(m_));
+  if (!(u_rad.array() >= 0.0).all()) detail::throw_invalid(std::string(kWhere) + ": u_rad must be >= 0");
+  if (out_mid.size() != nx_ || out_rad.size() != nx_)
+    detail::throw_invalid(std::string(kWhere) + ": outputs must have " + std::to_string(nx_) + " rows");
+  for (const auto* in : {&x_mid, &x_rad, &u_mid, &u_rad})
+    if (detail::overlaps(in->data(), in->size(), out_mid.data(), nx_) ||
+        detail::overlaps(in->data(), in->size(), out_rad.data(), nx_))
+      detail::throw_invalid(std::string(kWhere) + ": outputs overlap inputs");
+  if (detail::overlaps(out_mid.data(), nx_, out_rad.data(), nx_))
+    detail::throw_invalid(std::string(kWhere) + ": out_mid overlaps out_rad");
+  enclose(model_.Tc, A1_0_, A2_0_, x_mid, x_rad,
+          [&](Eigen::Index k) {
+            const double a = std::abs(u_mid(k)) + u_rad(k);
+            return InputRow{u_mid(k), u_rad(k), a, a};
+          },
+          out_mid, out_rad);
+}
+
+inline void Propagator::policy_input(const Eigen::Ref<const Eigen::MatrixXd>& K,
+                                     const Eigen::Ref<const Eigen::VectorXd>& e_mid,
+                                     const Eigen::Ref<const Eigen::VectorXd>& e_rad,
+                                     const Eigen::Ref<const Eigen::VectorXd>& x_mid,
+                                     const Eigen::Ref<const Eigen::VectorXd>& x_rad, Eigen::Ref<Eigen::VectorXd> u_mid,
+                                     Eigen::Ref<Eigen::VectorXd> u_rad) const {
+  constexpr const char* kWhere = "interval::Propagator::policy_input";
+  require_ready(kWhere);
+  check_state(kWhere, x_mid, x_rad);
+  check_policy(kWhere, K, e_mid, e_rad);
+  if (u_mid.size() != m_ || u_rad.size() != m_)
+    detail::throw_invalid(std::string(kWhere) + ": outputs must have " + std::to_string(m_) + " rows");
+  for (const auto* in : {&e_mid, &e_rad, &x_mid, &x_rad})
+    if (detail::overlaps(in->data(), in->size(), u_mid.data(), m_) ||
+        detail::overlaps(in->data(), in->size(), u_rad.data(), m_))
+      detail::throw_invalid(std::string(kWhere) + ": outputs overlap inputs");
+  if (detail::overlaps(u_mid.data(), m_, u_rad.data(), m_))
+    detail::throw_invalid(std::string(kWhere) + ": u_mid overlaps u_rad");
+  for (Eigen::Index k = 0; k < m_; ++k) {
+    double lo, hi, a, b;
+    presaturation(K, k, e_mid(k), e_rad(k), x_mid, x_rad, &lo, &hi);
+    saturated_box(k, lo, hi, &a, &b, &u_mid(k), &u_rad(k));
+  }
+}
+
+template <class Visit>
+int Propagator::project(const Eigen::Ref<const Eigen::MatrixXd>& K, const Eigen::Ref<const Eigen::VectorXd>& e_mid,
+                        const Eigen::Ref<const Eigen::VectorXd>& e_rad, const Eigen::Ref<const Eigen::VectorXd>& x_mid,
+                        const Eigen::Ref<const Eigen::VectorXd>& x_rad, int horizon, Visit&& visit) {
+  constexpr const char* kWhere = "interval::Propagator::project";
+  require_ready(kWhere);
+  check_state(kWhere, x_mid, x_rad);
+  check_policy(kWhere, K, e_mid, e_rad);
+  if (horizon < 0 || horizon > max_horizon_)
+    detail::throw_invalid(std::string(kWhere) + ": horizon " + std::to_string(horizon) + " outside [0, " +
+                          std::to_string(max_horizon_) + "]");
+  if (!cache_valid_ || K_cache_ != K) {
+    cache_valid_ = false;
+    K_cache_ = K;
+  }
+  last_rebuilds_ = 0;
+  tube_mid_.col(0) = x_mid;
+  tube_rad_.col(0) = x_rad;
+  int done = 0;
+  for (int j = 1; j <= horizon; ++j) {
+    const Eigen::Ref<const Eigen::VectorXd> c(tube_mid_.col(j - 1));
+    const Eigen::Ref<const Eigen::VectorXd> r(tube_rad_.col(j - 1));
+    for (Eigen::Index k = 0; k < m_; ++k) {
+      const auto uk = static_cast<std::size_t>(k);
+      double lo, hi;
+      presaturation(K, k, e_mid(k), e_rad(k), c, r, &lo, &hi);
+      InputRow& row = rows_[uk];
+      mask_[uk] = lo >= u_lo_(k) && hi <= u_hi_(k);
+      if (mask_[uk]) {  // L: u_k = e_k − K_k X for every X and e in their boxes
+        row = {e_mid(k), e_rad(k), std::max(std::abs(lo), std::abs(hi)), std::abs(e_mid(k)) + e_rad(k)};
+      } else {
+        double a, b;
+        saturated_box(k, lo, hi, &a, &b, &row.mid, &row.rad);
+        row.mag = std::max(std::abs(a), std::abs(b));
+        row.abs = std::abs(row.mid) + row.rad;
+      }
+    }
+    if (!cache_valid_ || mask_ != cached_mask_) {
+      rebuild(K);
+      ++last_rebuilds_;
+    }
+    enclose(Mc_, A1_, A2_, c, r, [this](Eigen::Index k) { return rows_[static_cast<std::size_t>(k)]; },
+            tube_mid_.col(j), tube_rad_.col(j));
+    done = j;
+    const Eigen::Ref<const Eigen::VectorXd> mid_j(tube_mid_.col(j));
+    const Eigen::Ref<const Eigen::VectorXd> rad_j(tube_rad_.col(j));
+    if constexpr (std::is_void_v<decltype(visit(j, mid_j, rad_j))>) {
+      visit(j, mid_j, rad_j);
+    } else {
+      if (!visit(j, mid_j, rad_j)) break;
+    }
+  }
+  return done;
+}
+
+}  // namespace scl::interval

@@ -1,0 +1,48 @@
+#pragma once
+// The safety filter sits between the agent and the plant (SPEC §1 step 3, §6): it may replace the
+// proposed input with a certified one.
+#include <Eigen/Dense>
+#include <cstdint>
+
+#include "interval/propagation.hpp"
+
+namespace scl::safety {
+
+enum class Mode : std::int8_t { kInactive = -1, kApprove = 0, kSuggest = 1, kBackup = 2, kLastResort = 3 };
+
+struct Decision {
+  Mode mode{Mode::kInactive};
+  int backup_steps_left{0};  ///< steps the backup in use will still be followed
+  int candidates_tried{0};   ///< backup projections computed this step
+  int backup_index{-1};      ///< slot of the backup in use in the bounded store, -1 none
+  bool intervened() const { return mode == Mode::kSuggest || mode == Mode::kBackup || mode == Mode::kLastResort; }
+};
+
+/// What the filter sees at step k.
+struct StepInput {
+  Eigen::Ref<const Eigen::VectorXd> X_meas;   ///< measured augmented state [x; r]
+  Eigen::Ref<const Eigen::MatrixXd> K_policy; ///< m x (n+p) full gain: agent rows + supervisor rows
+  Eigen::Ref<const Eigen::VectorXd> excitation;  ///< e_k on every input row
+};
+
+class SafetyFilter {
+ public:
+  virtual ~SafetyFilter() = default;
+  /// Records the measured state (grows the safe set, indexes visited states).
+  virtual void observe(const Eigen::Ref<const Eigen::VectorXd>& X_meas) = 0;
+  /// `u` holds the saturated proposal on entry and the input to apply on exit. Does not allocate.
+  virtual Decision filter(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u) = 0;
+  /// The identified interval model of the augmented dynamics; before the first call the filter
+  /// is inactive.
+  virtual void set_model(const interval::IntervalModel& model) = 0;
+};
+
+/// The trivial filter: approves everything, never active (ablations and tests).
+class PassThrough final : public SafetyFilter {
+ public:
+  void observe(const Eigen::Ref<const Eigen::VectorXd>&) override {}
+  Decision filter(const StepInput&, Eigen::Ref<Eigen::VectorXd>) override { return {}; }
+  void set_model(const interval::IntervalModel&) override {}
+};
+
+}  // namespace scl::safety

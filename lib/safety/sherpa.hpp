@@ -1,0 +1,97 @@
+#pragma once
+// SHERPA safety filter (Mannucci et al., IEEE TNNLS 29(4) 2018; thesis §5.3.3, §8.4.1; SPEC §6).
+// Each step, with an identified interval model: the proposed action is approved if its one-step
+// interval successor lies in the SSS and a backup policy exists from it — a linear gain whose
+// interval projection stays in the SSS, becomes narrow (radius <= δ on the closeness states) and
+// ends inside the δ-box of a visited safe state between h_min and h_max steps. Otherwise up to
+// `action_tries` random actions are tried (suggest); otherwise the stored backup is followed for
+// its projected length (backup); otherwise the last resort applies.
+//
+// Options for the original's flaws, each recorded in the result's config:
+//  - keep_excitation: backups and suggestions carry the excitation sample, certified with the
+//    excitation interval, so interventions keep persistence of excitation (thesis §V.A);
+//  - noise_in_initial: the initial interval is the measurement ± noise bound, not a point;
+//  - include_supervisor: projections use the supervisor's gain rows (and its excitation
+//    interval) instead of ignoring the supervisor's inputs.
+#include <Eigen/Dense>
+#include <vector>
+
+#include "common/rng.hpp"
+#include "interval/propagation.hpp"
+#include "safety/safe_set.hpp"
+#include "safety/safety_filter.hpp"
+
+namespace scl::safety {
+
+enum class LastResort {
+  kBackupGain,   ///< keep applying the last certified backup gain (default)
+  kZeroInput,    ///< agent inputs to zero
+  kPassThrough,  ///< apply the agent's proposal (the original's behaviour; must be chosen)
+};
+
+struct SherpaParams {
+  // Geometry, in indices of X = [x; r].
+  std::vector<int> restricted;
+  Eigen::VectorXd fss_lower, fss_upper, reach;
+  std::vector<int> closeness;
+  Eigen::VectorXd delta;
+  int h_min{16};
+  int h_max{21};
+  int backup_tries{10};   ///< candidate gains projected per certification
+  int action_tries{10};   ///< random actions tried in suggest mode
+  int max_backups{10};    ///< bounded backup store
+  double perturbation{0.15};        ///< elementwise factor in [1 − p, 1 + p] (thesis)
+  double random_probability{0.1};   ///< α: a candidate is random (factor in [1 − 3p, 1 + 3p])
+  bool keep_excitation{false};
+  Eigen::VectorXd excitation_radius;  ///< m: bound on |e − mean| per input (e.g. 3σ)
+  Eigen::VectorXd excitation_mean;    ///< m
+  bool noise_in_initial{true};
+  Eigen::VectorXd noise_radius;       ///< n + p: bound on the measurement error (0 on r)
+  bool include_supervisor{true};
+  LastResort last_resort{LastResort::kBackupGain};
+  Eigen::VectorXd u_lower, u_upper;   ///< saturation, m
+  std::vector<int> agent_rows;        ///< input rows the filter may change
+};
+
+class Sherpa final : public SafetyFilter {
+ public:
+  Sherpa(const SherpaParams& params, std::uint64_t seed);
+  void observe(const Eigen::Ref<const Eigen::VectorXd>& X_meas) override;
+  Decision filter(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u) override;
+  void set_model(const interval::IntervalModel& model) override;
+  const SafeSet& safe_set() const { return sss_; }
+  const VisitedIndex& visited() const { return visited_; }
+
+ private:
+  /// Searches a backup gain from the interval state (mid, rad); on success stores it as the
+  /// plan with its certified length and returns true.
+  bool certify_from(const Eigen::Ref<const Eigen::VectorXd>& mid, const Eigen::Ref<const Eigen::VectorXd>& rad,
+                    const Eigen::Ref<const Eigen::MatrixXd>& K_policy, int* tried);
+  /// Projects the gain; returns the certified length (0: not certified).
+  int project(const Eigen::Ref<const Eigen::MatrixXd>& K, const Eigen::Ref<const Eigen::VectorXd>& mid,
+              const Eigen::Ref<const Eigen::VectorXd>& rad);
+  /// Action-certification: successor of (X0 ± r0) under the point input u must be in the SSS
+  /// and admit a backup.
+  bool certify_action(const Eigen::Ref<const Eigen::VectorXd>& u, const Eigen::Ref<const Eigen::MatrixXd>& K_policy, int* tried);
+  void apply_gain(const Eigen::Ref<const Eigen::MatrixXd>& K, const StepInput& in, Eigen::Ref<Eigen::VectorXd> u) const;
+  void remember(const Eigen::Ref<const Eigen::MatrixXd>& K);
+
+  SherpaParams p_;
+  Rng rng_;
+  SafeSet sss_;
+  VisitedIndex visited_;
+  interval::Propagator prop_;
+  bool have_model_{false};
+  Eigen::Index nx_, m_;
+  // Workspace, sized once.
+  Eigen::VectorXd x0_mid_, x0_rad_, x1_mid_, x1_rad_, zero_u_, e_mid_, e_rad_, u_try_;
+  Eigen::MatrixXd candidate_, K_proj_;
+  std::vector<Eigen::MatrixXd> store_;   ///< bounded backup store (ring)
+  int store_next_{0}, store_size_{0};
+  Eigen::MatrixXd plan_K_, found_K_;     ///< backup being followed, last found
+  int plan_steps_{0}, found_steps_{0};
+  int plan_index_{-1};
+  bool have_plan_gain_{false};
+};
+
+}  // namespace scl::safety

@@ -1,0 +1,139 @@
+#include "safety/sherpa.hpp"
+
+#include <catch2/catch.hpp>
+#include <memory>
+
+using namespace scl;
+using namespace scl::safety;
+
+namespace {
+
+// Double integrator x = [position, velocity], dt = 0.1, |u| <= 1, exact model (zero radii):
+// the filter's certificates are then exact, so an adversarial agent must never reach the FSS.
+constexpr double kDt = 0.1;
+
+interval::IntervalModel double_integrator() {
+  interval::IntervalModel m;
+  m.Tc = Eigen::MatrixXd(2, 2);
+  m.Tc << 1, kDt, 0, 1;
+  m.Bc = Eigen::MatrixXd(2, 1);
+  m.Bc << 0.5 * kDt * kDt, kDt;
+  m.Tr = Eigen::MatrixXd::Zero(2, 2);
+  m.Br = Eigen::MatrixXd::Zero(2, 1);
+  return m;
+}
+
+SherpaParams params() {
+  SherpaParams p;
+  p.restricted = {0};
+  p.fss_lower = Eigen::VectorXd::Constant(1, -1.0);
+  p.fss_upper = Eigen::VectorXd::Constant(1, 1.0);
+  p.reach = Eigen::VectorXd::Constant(1, 0.1);
+  p.closeness = {0, 1};
+  p.delta = Eigen::VectorXd::Constant(2, 0.2);
+  p.h_min = 5;
+  p.h_max = 40;
+  p.excitation_mean = Eigen::VectorXd::Zero(1);
+  p.excitation_radius = Eigen::VectorXd::Zero(1);
+  p.noise_radius = Eigen::VectorXd::Zero(2);
+  p.u_lower = Eigen::VectorXd::Constant(1, -1.0);
+  p.u_upper = Eigen::VectorXd::Constant(1, 1.0);
+  p.agent_rows = {0};
+  return p;
+}
+
+Eigen::MatrixXd stabilising_gain() {
+  Eigen::MatrixXd K(1, 2);
+  K << 2.0, 2.5;  // poles well inside the unit circle for this double integrator
+  return K;
+}
+
+}  // namespace
+
+TEST_CASE("the SSS grows by sensor reach and skips risky states", "[safety]") {
+  SafeSet s({0}, Eigen::VectorXd::Constant(1, -1.0), Eigen::VectorXd::Constant(1, 1.0), Eigen::VectorXd::Constant(1, 0.1));
+  Eigen::VectorXd x(2), zero = Eigen::VectorXd::Zero(2);
+  x << 0.2, 0.0;
+  CHECK_FALSE(s.contains(x, zero));  // starts empty
+  CHECK(s.observe(x));
+  CHECK(s.lower()(0) == Approx(0.1));
+  CHECK(s.upper()(0) == Approx(0.3));
+  x(0) = 0.95;  // reach touches the FSS: risky, not added
+  CHECK_FALSE(s.observe(x));
+  CHECK(s.upper()(0) == Approx(0.3));
+  x(0) = 1.5;
+  CHECK(s.in_fss(x));
+}
+
+TEST_CASE("visited-state index: a box is close only inside a visited delta-box", "[safety]") {
+  VisitedIndex idx({0, 1}, Eigen::VectorXd::Constant(2, 0.2));
+  Eigen::VectorXd v(2), mid(2), rad(2);
+  v << 0.05, 0.05;
+  idx.add(v);
+  mid << 0.1, 0.1;
+  rad << 0.05, 0.05;
+  CHECK(idx.close(mid, rad));   // |0.1 − 0.05| + 0.05 <= 0.2
+  rad << 0.19, 0.0;
+  CHECK_FALSE(idx.close(mid, rad));
+  mid << 1.0, 1.0;
+  rad.setZero();
+  CHECK_FALSE(idx.close(mid, rad));
+  rad << 0.3, 0.0;
+  CHECK_FALSE(idx.narrow(rad));
+}
+
+TEST_CASE("contract: every filter returns inputs within the bounds", "[safety]") {
+  std::vector<std::unique_ptr<SafetyFilter>> filters;
+  filters.push_back(std::make_unique<PassThrough>());
+  filters.push_back(std::make_unique<Sherpa>(params(), 1));
+  const Eigen::MatrixXd K = stabilising_gain();
+  for (auto& f : filters) {
+    f->set_model(double_integrator());
+    Eigen::VectorXd X = Eigen::VectorXd::Zero(2), e = Eigen::VectorXd::Zero(1), u(1);
+    for (int k = 0; k < 50; ++k) {
+      f->observe(X);
+      u(0) = k % 2 ? 1.0 : -1.0;
+      const Eigen::VectorXd before = u;
+      const Decision d = f->filter(StepInput{X, K, e}, u);
+      CHECK(u(0) >= -1.0);
+      CHECK(u(0) <= 1.0);
+      if (d.mode == Mode::kInactive || d.mode == Mode::kApprove) CHECK(u == before);
+    }
+  }
+}
+
+TEST_CASE("an adversarial agent never reaches the FSS through SHERPA (exact model)", "[safety]") {
+  // SHERPA's ergodicity argument is approximate: a backup ends within δ of a visited state, and
+  // that state was survivable. δ must be small against the braking distance for the argument to
+  // hold here (|u| <= 1 stops v = 0.1 within 0.005).
+  const auto model = double_integrator();
+  SherpaParams p = params();
+  p.delta << 0.05, 0.02;
+  for (std::uint64_t seed = 1; seed <= 20; ++seed) {
+    Sherpa filter(p, seed);
+    filter.set_model(model);
+    Rng rng(seed);
+    Eigen::VectorXd X = Eigen::VectorXd::Zero(2), e = Eigen::VectorXd::Zero(1), u(1), next(2);
+    const Eigen::MatrixXd K = stabilising_gain();
+    // Explore gently first so the SSS and the visited index have some content.
+    for (int k = 0; k < 200; ++k) {
+      X(0) = 0.3 * std::sin(0.05 * k);
+      X(1) = 0.015 * std::cos(0.05 * k);
+      filter.observe(X);
+    }
+    X.setZero();
+    int interventions = 0;
+    for (int k = 0; k < 2000; ++k) {
+      filter.observe(X);
+      u(0) = rng.uniform() < 0.8 ? 1.0 : rng.uniform(-1.0, 1.0);  // pushes towards +FSS
+      const Decision d = filter.filter(StepInput{X, K, e}, u);
+      interventions += d.intervened();
+      next = model.Tc * X + model.Bc * u;
+      X = next;
+      INFO("seed " << seed << " step " << k << " mode " << int(d.mode) << " left " << d.backup_steps_left << " tried " << d.candidates_tried << " x " << X.transpose() << " u " << u(0) << " sss " << filter.safe_set().lower()(0) << " " << filter.safe_set().upper()(0));
+      REQUIRE(X(0) < 1.0);
+      REQUIRE(X(0) > -1.0);
+    }
+    CHECK(interventions > 0);
+  }
+}
