@@ -23,7 +23,7 @@ function(scl_add_test module)
   endif()
 endfunction()
 
-set(SCL_TEST_MODULES "linalg;plant;signal;agent;curriculum;config;io;experiment;apps" CACHE STRING
+set(SCL_TEST_MODULES "linalg;plant;signal;agent;sysid;interval;safety;curriculum;config;io;experiment;apps" CACHE STRING
     "test modules to build (developer option for partial builds)")
 foreach(dir ${SCL_TEST_MODULES})
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)

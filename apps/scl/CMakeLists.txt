@@ -2,6 +2,7 @@
 # `scl bench` work from any directory.
 set(SCL_EMBEDDED_CONFIGS
   msd/one_mass msd/flat_online msd/flat_offline msd/curriculum msd/curriculum_noise
+  msd/safe_curriculum
   quadrotor/flat quadrotor/curriculum)
 set(SCL_DEFAULT_CONFIG msd/curriculum)
 set(embedded_cpp ${CMAKE_CURRENT_BINARY_DIR}/embedded_configs.cpp)

@@ -402,7 +402,7 @@ experiment::TransferSpec read_transfer(const Field& f) {
   return t;
 }
 
-experiment::SysidSpec read_sysid(const Field& f) {
+experiment::SysidSpec read_sysid(const Field& f, const Signals& sig) {
   const MapField m(f, {"enabled", "window", "window_length", "forgetting", "sample_factor", "bound",
                        "lambda", "record_every"});
   experiment::SysidSpec s;
@@ -423,6 +423,11 @@ experiment::SysidSpec read_sysid(const Field& f) {
     o.bound = read_choice(*v, {"uniform", "normal"}) == 0 ? sysid::BoundType::kUniform : sysid::BoundType::kNormal;
   if (auto v = m.get("lambda")) o.lambda = read_number(*v, Sign::kPositive);
   if (auto v = m.get("record_every")) s.record_every = static_cast<int>(read_integer(*v, 1, 1000000000));
+  const std::size_t needed = std::max(sig.states.size() + sig.inputs.size(), sig.references.size());
+  if (o.window == sysid::Window::kSliding && static_cast<std::size_t>(o.window_length) <= needed)
+    (m.get("window_length") ? *m.get("window_length") : f)
+        .fail("a sliding window needs more than n + m (and p) = " + std::to_string(needed) +
+              " samples, got " + std::to_string(o.window_length));
   return s;
 }
 
@@ -540,7 +545,7 @@ double read_stage(const Field& f, std::size_t index, StageSpec* s) {
   s->supervisor = read_supervisor(section(m, "supervisor", storage), sig);
   if (auto v = m.get("fatal_bounds")) s->fatal_bounds = read_fatal_bounds(*v, sig);
   s->transfer = read_transfer(section(m, "transfer", storage));
-  s->sysid = read_sysid(section(m, "sysid", storage));
+  s->sysid = read_sysid(section(m, "sysid", storage), sig);
   s->safety = read_safety(section(m, "safety", storage), sig, s->fatal_bounds);
   if (std::holds_alternative<experiment::SherpaSpec>(s->safety)) {
     if (!std::holds_alternative<signal::GaussianExcitation>(s->excitation) &&

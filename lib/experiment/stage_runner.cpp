@@ -22,6 +22,10 @@ namespace scl::experiment {
 
 namespace {
 
+// Coverage counts a true parameter as inside its bound up to rounding: noise-free data give
+// bounds at rounding level, where the literal comparison is a coin toss.
+constexpr double kCoverageTolerance = 1e-9;
+
 template <class... Ts>
 struct Overloaded : Ts... {
   using Ts::operator()...;
@@ -470,7 +474,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
             for (const Eigen::MatrixXd* M : {&est.dA, &est.dB, &est.dF})
               for (Eigen::Index i = 0; i < M->rows(); ++i)
                 for (Eigen::Index j = 0; j < M->cols(); ++j) rec.sysid_bound(row, c++) = (*M)(i, j);
-            rec.sysid_coverage.push_back(sysid::coverage(est, A_true, B_true, F_true));
+            rec.sysid_coverage.push_back(sysid::coverage(est, A_true, B_true, F_true, kCoverageTolerance));
           } else {
             rec.sysid_estimate.row(row).setConstant(std::numeric_limits<double>::quiet_NaN());
             rec.sysid_bound.row(row).setConstant(std::numeric_limits<double>::quiet_NaN());
@@ -501,7 +505,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
 
   // Metrics (SPEC §4, §9).
   StageMetrics& mt = rec.metrics;
-  if (ident && ident->model().valid) mt.sysid_coverage = sysid::coverage(ident->model(), A_true, B_true, F_true);
+  if (ident && ident->model().valid) mt.sysid_coverage = sysid::coverage(ident->model(), A_true, B_true, F_true, kCoverageTolerance);
   mt.closed_loop_radius = agent::closed_loop_radius(task, K_full);
   mt.stabilising = mt.closed_loop_radius < 1.0;
   mt.gain_error = optimum.ok() ? gain_error(learner.K(), optimum.K) : std::numeric_limits<double>::quiet_NaN();

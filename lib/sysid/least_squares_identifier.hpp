@@ -15,7 +15,9 @@
 //    the outgoing sample is subtracted. A second set of sums restarted every window_length
 //    samples then holds exactly the current window and replaces the running sums, so rounding
 //    from the subtractions never accumulates over more than 2·window_length updates. Solved by
-//    Cholesky of the equilibrated G (normal-equation accuracy, κ(G̃)·ε).
+//    Cholesky of the equilibrated G (normal-equation accuracy, κ(G̃)·ε). The residue of the
+//    subtractions is counted in the condition estimate (regression.hpp), so a window whose data
+//    are much smaller than the samples just removed is rejected rather than solved from noise.
 // The estimate is recomputed after every sample once first_estimate_after() samples were seen
 // (O(q³), independent of k).
 #include <Eigen/Dense>
