@@ -548,9 +548,6 @@ double read_stage(const Field& f, std::size_t index, StageSpec* s) {
   s->sysid = read_sysid(section(m, "sysid", storage), sig);
   s->safety = read_safety(section(m, "safety", storage), sig, s->fatal_bounds);
   if (std::holds_alternative<experiment::SherpaSpec>(s->safety)) {
-    if (!std::holds_alternative<signal::GaussianExcitation>(s->excitation) &&
-        !std::holds_alternative<signal::NoExcitation>(s->excitation))
-      f.fail("safety: sherpa needs a gaussian (or no) excitation to bound it (excitation_sigmas)");
     if (s->bounds.lower.empty())
       f.fail("safety: sherpa needs input bounds (bounds.lower, bounds.upper)");
   }

@@ -105,6 +105,10 @@ safety::SherpaParams sherpa_params(const SherpaSpec& sh, const StageSpec& spec, 
   if (const auto* g = std::get_if<signal::GaussianExcitation>(&spec.excitation)) {
     p.excitation_mean = signal::broadcast(g->mean, task.m, "excitation.mean");
     p.excitation_radius = sh.excitation_sigmas * signal::broadcast(g->std, task.m, "excitation.std");
+  } else if (const auto* ms = std::get_if<signal::MultisineExcitation>(&spec.excitation)) {
+    // A hard bound: `tones` tones of amplitude a/sqrt(tones) each.
+    p.excitation_radius = std::sqrt(static_cast<double>(ms->tones)) *
+                          signal::broadcast(ms->amplitude, task.m, "excitation.amplitude");
   }
   p.noise_in_initial = sh.noise_in_initial;
   p.noise_radius = Eigen::VectorXd::Zero(nx);

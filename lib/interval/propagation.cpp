@@ -15,12 +15,15 @@ namespace {
 
 constexpr const char* kSetModel = "interval::Propagator::set_model";
 
-std::string shape(const Eigen::MatrixXd& M) { return std::to_string(M.rows()) + "x" + std::to_string(M.cols()); }
+std::string shape(const Eigen::MatrixXd& M) {
+  return std::to_string(M.rows()) + "x" + std::to_string(M.cols());
+}
 
-void expect_shape(const char* name, const Eigen::MatrixXd& M, Eigen::Index rows, Eigen::Index cols) {
+void expect_shape(const char* name, const Eigen::MatrixXd& M, Eigen::Index rows,
+                  Eigen::Index cols) {
   if (M.rows() != rows || M.cols() != cols)
-    throw std::invalid_argument(std::string(kSetModel) + ": " + name + " is " + shape(M) + ", expected " +
-                                std::to_string(rows) + "x" + std::to_string(cols));
+    throw std::invalid_argument(std::string(kSetModel) + ": " + name + " is " + shape(M) +
+                                ", expected " + std::to_string(rows) + "x" + std::to_string(cols));
 }
 
 // Finite entries; radii also >= 0.
@@ -29,9 +32,9 @@ void expect_values(const char* name, const Eigen::MatrixXd& M, bool radius) {
     for (Eigen::Index i = 0; i < M.rows(); ++i) {
       const double v = M(i, j);
       if (!std::isfinite(v) || (radius && v < 0.0))
-        throw std::invalid_argument(std::string(kSetModel) + ": " + name + "(" + std::to_string(i) + "," +
-                                    std::to_string(j) + ") = " + std::to_string(v) + ", expected a finite value" +
-                                    (radius ? " >= 0" : ""));
+        throw std::invalid_argument(std::string(kSetModel) + ": " + name + "(" + std::to_string(i) +
+                                    "," + std::to_string(j) + ") = " + std::to_string(v) +
+                                    ", expected a finite value" + (radius ? " >= 0" : ""));
     }
 }
 
@@ -41,7 +44,8 @@ RoundingConstants rounding_constants(Eigen::Index nx, Eigen::Index m) {
   if (nx < 0 || m < 0) throw std::invalid_argument("interval::rounding_constants: negative size");
   constexpr double kUnitRoundoff = 0x1p-53;
   const double k = 2.0 * static_cast<double>(nx) + 3.0 * static_cast<double>(m) + 8.0;
-  if (k * kUnitRoundoff >= 1e-3) throw std::invalid_argument("interval::rounding_constants: sizes too large");
+  if (k * kUnitRoundoff >= 1e-3)
+    throw std::invalid_argument("interval::rounding_constants: sizes too large");
   RoundingConstants rc;
   rc.k = static_cast<int>(k);
   const double ku = k * kUnitRoundoff;  // exact: an integer times a power of two
@@ -55,8 +59,9 @@ RoundingConstants rounding_constants(Eigen::Index nx, Eigen::Index m) {
 Propagator::Propagator(Eigen::Index nx, Eigen::Index m, Eigen::Index max_horizon)
     : nx_(nx), m_(m), max_horizon_(max_horizon) {
   if (nx < 1 || m < 0 || max_horizon < 0)
-    throw std::invalid_argument("interval::Propagator: need nx >= 1, m >= 0, max_horizon >= 0; got " +
-                                std::to_string(nx) + ", " + std::to_string(m) + ", " + std::to_string(max_horizon));
+    throw std::invalid_argument(
+        "interval::Propagator: need nx >= 1, m >= 0, max_horizon >= 0; got " + std::to_string(nx) +
+        ", " + std::to_string(m) + ", " + std::to_string(max_horizon));
   rc_ = rounding_constants(nx, m);
   u_lo_ = Eigen::VectorXd::Constant(m, -std::numeric_limits<double>::infinity());
   u_hi_ = Eigen::VectorXd::Constant(m, std::numeric_limits<double>::infinity());
@@ -102,14 +107,15 @@ void Propagator::set_model(const IntervalModel& model) {
 
 void Propagator::set_bounds(const Eigen::VectorXd& u_lo, const Eigen::VectorXd& u_hi) {
   if (u_lo.size() != m_ || u_hi.size() != m_)
-    throw std::invalid_argument("interval::Propagator::set_bounds: bounds have " + std::to_string(u_lo.size()) +
-                                " and " + std::to_string(u_hi.size()) + " rows, expected " + std::to_string(m_));
+    throw std::invalid_argument(
+        "interval::Propagator::set_bounds: bounds have " + std::to_string(u_lo.size()) + " and " +
+        std::to_string(u_hi.size()) + " rows, expected " + std::to_string(m_));
   for (Eigen::Index k = 0; k < m_; ++k) {
     const double lo = u_lo(k), hi = u_hi(k);
     if (!(lo <= hi) || lo == std::numeric_limits<double>::infinity() ||
         hi == -std::numeric_limits<double>::infinity())
-      throw std::invalid_argument("interval::Propagator::set_bounds: input " + std::to_string(k) + ": [" +
-                                  std::to_string(lo) + ", " + std::to_string(hi) +
+      throw std::invalid_argument("interval::Propagator::set_bounds: input " + std::to_string(k) +
+                                  ": [" + std::to_string(lo) + ", " + std::to_string(hi) +
                                   "], expected u_lo <= u_hi, u_lo < +inf, u_hi > -inf");
   }
   u_lo_ = u_lo;

@@ -90,8 +90,12 @@ namespace scl::interval {
 static_assert(std::numeric_limits<double>::is_iec559, "scl::interval needs IEEE binary64");
 
 /// The next double above / below x (fact F2 in the header comment).
-inline double next_up(double x) { return std::nextafter(x, std::numeric_limits<double>::infinity()); }
-inline double next_down(double x) { return std::nextafter(x, -std::numeric_limits<double>::infinity()); }
+inline double next_up(double x) {
+  return std::nextafter(x, std::numeric_limits<double>::infinity());
+}
+inline double next_down(double x) {
+  return std::nextafter(x, -std::numeric_limits<double>::infinity());
+}
 
 /// Rigorous ends of [mid ± rad]: inf(mid, rad) <= mid − rad and sup(mid, rad) >= mid + rad in
 /// exact arithmetic (fl(mid − rad) alone may lie half an ulp inside).
@@ -126,7 +130,8 @@ RoundingConstants rounding_constants(Eigen::Index nx, Eigen::Index m);
 class Propagator {
  public:
   /// Workspace for nx states, m inputs and projections of up to max_horizon steps. No model yet;
-  /// no saturation (bounds ±inf). @throws std::invalid_argument if nx < 1, m < 0 or max_horizon < 0.
+  /// no saturation (bounds ±inf).
+  /// @throws std::invalid_argument if nx < 1, m < 0 or max_horizon < 0.
   Propagator(Eigen::Index nx, Eigen::Index m, Eigen::Index max_horizon);
 
   /// Caches |Tc|, |Bc| and the inflated radius coefficients; may allocate.
@@ -140,17 +145,21 @@ class Propagator {
   /// the decoupled enclosure. Outputs must not overlap inputs. Does not allocate.
   /// @throws std::invalid_argument on wrong sizes, negative radii or overlapping outputs,
   /// std::logic_error without a model or in a non-default rounding mode.
-  void step(const Eigen::Ref<const Eigen::VectorXd>& x_mid, const Eigen::Ref<const Eigen::VectorXd>& x_rad,
-            const Eigen::Ref<const Eigen::VectorXd>& u_mid, const Eigen::Ref<const Eigen::VectorXd>& u_rad,
-            Eigen::Ref<Eigen::VectorXd> out_mid, Eigen::Ref<Eigen::VectorXd> out_rad) const;
+  void step(const Eigen::Ref<const Eigen::VectorXd>& x_mid,
+            const Eigen::Ref<const Eigen::VectorXd>& x_rad,
+            const Eigen::Ref<const Eigen::VectorXd>& u_mid,
+            const Eigen::Ref<const Eigen::VectorXd>& u_rad, Eigen::Ref<Eigen::VectorXd> out_mid,
+            Eigen::Ref<Eigen::VectorXd> out_rad) const;
 
   /// The saturated input box of the policy (K: m x nx, e ∈ [e_mid ± e_rad]) over the state box,
   /// every row independently: u_k ∈ [u_mid_k ± u_rad_k] for every X and e (rigorous). With step()
   /// this is the decoupled propagation of SPEC §6. Does not allocate. @throws as step().
-  void policy_input(const Eigen::Ref<const Eigen::MatrixXd>& K, const Eigen::Ref<const Eigen::VectorXd>& e_mid,
-                    const Eigen::Ref<const Eigen::VectorXd>& e_rad, const Eigen::Ref<const Eigen::VectorXd>& x_mid,
-                    const Eigen::Ref<const Eigen::VectorXd>& x_rad, Eigen::Ref<Eigen::VectorXd> u_mid,
-                    Eigen::Ref<Eigen::VectorXd> u_rad) const;
+  void policy_input(const Eigen::Ref<const Eigen::MatrixXd>& K,
+                    const Eigen::Ref<const Eigen::VectorXd>& e_mid,
+                    const Eigen::Ref<const Eigen::VectorXd>& e_rad,
+                    const Eigen::Ref<const Eigen::VectorXd>& x_mid,
+                    const Eigen::Ref<const Eigen::VectorXd>& x_rad,
+                    Eigen::Ref<Eigen::VectorXd> u_mid, Eigen::Ref<Eigen::VectorXd> u_rad) const;
 
   /// Projects the policy (K: m x nx, e_mid, e_rad) from [x_mid ± x_rad] for `horizon` steps with
   /// the closed-loop enclosure; after each step j (1..horizon) calls visit(j, mid, rad) (arguments
@@ -161,8 +170,10 @@ class Propagator {
   /// @throws std::invalid_argument on wrong sizes, negative radii or horizon outside
   /// [0, max_horizon], std::logic_error without a model or in a non-default rounding mode.
   template <class Visit>
-  int project(const Eigen::Ref<const Eigen::MatrixXd>& K, const Eigen::Ref<const Eigen::VectorXd>& e_mid,
-              const Eigen::Ref<const Eigen::VectorXd>& e_rad, const Eigen::Ref<const Eigen::VectorXd>& x_mid,
+  int project(const Eigen::Ref<const Eigen::MatrixXd>& K,
+              const Eigen::Ref<const Eigen::VectorXd>& e_mid,
+              const Eigen::Ref<const Eigen::VectorXd>& e_rad,
+              const Eigen::Ref<const Eigen::VectorXd>& x_mid,
               const Eigen::Ref<const Eigen::VectorXd>& x_rad, int horizon, Visit&& visit);
 
   Eigen::Index nx() const { return nx_; }
@@ -191,20 +202,23 @@ class Propagator {
   void check_state(const char* where, const Eigen::Ref<const Eigen::VectorXd>& x_mid,
                    const Eigen::Ref<const Eigen::VectorXd>& x_rad) const;
   void check_policy(const char* where, const Eigen::Ref<const Eigen::MatrixXd>& K,
-                    const Eigen::Ref<const Eigen::VectorXd>& e_mid, const Eigen::Ref<const Eigen::VectorXd>& e_rad) const;
+                    const Eigen::Ref<const Eigen::VectorXd>& e_mid,
+                    const Eigen::Ref<const Eigen::VectorXd>& e_rad) const;
   /// Rigorous [lo, hi] ∋ e_k − K_k X for every X ∈ [c ± r], e_k ∈ [em ± er] (proof step 1).
-  void presaturation(const Eigen::Ref<const Eigen::MatrixXd>& K, Eigen::Index k, double em, double er,
-                     const Eigen::Ref<const Eigen::VectorXd>& c, const Eigen::Ref<const Eigen::VectorXd>& r,
-                     double* lo, double* hi) const;
+  void presaturation(const Eigen::Ref<const Eigen::MatrixXd>& K, Eigen::Index k, double em,
+                     double er, const Eigen::Ref<const Eigen::VectorXd>& c,
+                     const Eigen::Ref<const Eigen::VectorXd>& r, double* lo, double* hi) const;
   /// [w ± s] ⊇ [a, b] = [sat(lo), sat(hi)] on row k.
-  void saturated_box(Eigen::Index k, double lo, double hi, double* a, double* b, double* w, double* s) const;
+  void saturated_box(Eigen::Index k, double lo, double hi, double* a, double* b, double* w,
+                     double* s) const;
   /// Mĉ, A1, A2 for the current mask_ and K (proof steps 2 and 4).
   void rebuild(const Eigen::Ref<const Eigen::MatrixXd>& K);
   /// m̂ and rad' from the box [c ± r], the closed-loop matrices and the input rows (proof 3–4).
   template <class Inputs>
   void enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
-               const Eigen::Ref<const Eigen::VectorXd>& c, const Eigen::Ref<const Eigen::VectorXd>& r,
-               const Inputs& input, Eigen::Ref<Eigen::VectorXd> out_mid, Eigen::Ref<Eigen::VectorXd> out_rad) const;
+               const Eigen::Ref<const Eigen::VectorXd>& c,
+               const Eigen::Ref<const Eigen::VectorXd>& r, const Inputs& input,
+               Eigen::Ref<Eigen::VectorXd> out_mid, Eigen::Ref<Eigen::VectorXd> out_rad) const;
 
   Eigen::Index nx_, m_, max_horizon_;
   RoundingConstants rc_;
@@ -213,8 +227,8 @@ class Propagator {
   Eigen::VectorXd u_lo_, u_hi_;
   // Cached from the model (set_model).
   Eigen::MatrixXd absTc_, absBc_, phiTr_;
-  Eigen::MatrixXd A1_0_, A2_0_;     ///< A1, A2 for L = ∅ (Mĉ = Tc): step()
-  Eigen::MatrixXd A3_, A4_, A5_;    ///< φ|Bc|, φBr, ψ|Bc|
+  Eigen::MatrixXd A1_0_, A2_0_;   ///< A1, A2 for L = ∅ (Mĉ = Tc): step()
+  Eigen::MatrixXd A3_, A4_, A5_;  ///< φ|Bc|, φBr, ψ|Bc|
   // Closed-loop cache for (model, K, L).
   bool cache_valid_{false};
   Eigen::MatrixXd K_cache_, Mc_, Abar_, A1_, A2_;
@@ -243,29 +257,37 @@ inline void Propagator::require_ready(const char* where) const {
     detail::throw_logic(std::string(where) + ": the rounding mode must be round-to-nearest");
 }
 
-inline void Propagator::check_state(const char* where, const Eigen::Ref<const Eigen::VectorXd>& x_mid,
+inline void Propagator::check_state(const char* where,
+                                    const Eigen::Ref<const Eigen::VectorXd>& x_mid,
                                     const Eigen::Ref<const Eigen::VectorXd>& x_rad) const {
   if (x_mid.size() != nx_ || x_rad.size() != nx_)
-    detail::throw_invalid(std::string(where) + ": state box has " + std::to_string(x_mid.size()) + " and " +
-                          std::to_string(x_rad.size()) + " rows, expected " + std::to_string(nx_));
-  if (!(x_rad.array() >= 0.0).all()) detail::throw_invalid(std::string(where) + ": x_rad must be >= 0");
+    detail::throw_invalid(std::string(where) + ": state box has " + std::to_string(x_mid.size()) +
+                          " and " + std::to_string(x_rad.size()) + " rows, expected " +
+                          std::to_string(nx_));
+  if (!(x_rad.array() >= 0.0).all())
+    detail::throw_invalid(std::string(where) + ": x_rad must be >= 0");
 }
 
 inline void Propagator::check_policy(const char* where, const Eigen::Ref<const Eigen::MatrixXd>& K,
                                      const Eigen::Ref<const Eigen::VectorXd>& e_mid,
                                      const Eigen::Ref<const Eigen::VectorXd>& e_rad) const {
   if (K.rows() != m_ || K.cols() != nx_)
-    detail::throw_invalid(std::string(where) + ": K is " + std::to_string(K.rows()) + "x" + std::to_string(K.cols()) +
-                          ", expected " + std::to_string(m_) + "x" + std::to_string(nx_));
+    detail::throw_invalid(std::string(where) + ": K is " + std::to_string(K.rows()) + "x" +
+                          std::to_string(K.cols()) + ", expected " + std::to_string(m_) + "x" +
+                          std::to_string(nx_));
   if (e_mid.size() != m_ || e_rad.size() != m_)
-    detail::throw_invalid(std::string(where) + ": excitation box has " + std::to_string(e_mid.size()) + " and " +
-                          std::to_string(e_rad.size()) + " rows, expected " + std::to_string(m_));
-  if (!(e_rad.array() >= 0.0).all()) detail::throw_invalid(std::string(where) + ": e_rad must be >= 0");
+    detail::throw_invalid(std::string(where) + ": excitation box has " +
+                          std::to_string(e_mid.size()) + " and " + std::to_string(e_rad.size()) +
+                          " rows, expected " + std::to_string(m_));
+  if (!(e_rad.array() >= 0.0).all())
+    detail::throw_invalid(std::string(where) + ": e_rad must be >= 0");
 }
 
-inline void Propagator::presaturation(const Eigen::Ref<const Eigen::MatrixXd>& K, Eigen::Index k, double em,
-                                      double er, const Eigen::Ref<const Eigen::VectorXd>& c,
-                                      const Eigen::Ref<const Eigen::VectorXd>& r, double* lo, double* hi) const {
+inline void Propagator::presaturation(const Eigen::Ref<const Eigen::MatrixXd>& K, Eigen::Index k,
+                                      double em, double er,
+                                      const Eigen::Ref<const Eigen::VectorXd>& c,
+                                      const Eigen::Ref<const Eigen::VectorXd>& r, double* lo,
+                                      double* hi) const {
   double p = em, q = er, P = std::abs(em);
   for (Eigen::Index j = 0; j < nx_; ++j) {
     const double kj = K(k, j);
@@ -278,8 +300,8 @@ inline void Propagator::presaturation(const Eigen::Ref<const Eigen::MatrixXd>& K
   *hi = next_up(p + d);
 }
 
-inline void Propagator::saturated_box(Eigen::Index k, double lo, double hi, double* a, double* b, double* w,
-                                      double* s) const {
+inline void Propagator::saturated_box(Eigen::Index k, double lo, double hi, double* a, double* b,
+                                      double* w, double* s) const {
   *a = std::min(std::max(lo, u_lo_(k)), u_hi_(k));
   *b = std::min(std::max(hi, u_lo_(k)), u_hi_(k));
   if (*a == *b) {  // a point (the row is entirely beyond a bound): exact
@@ -311,9 +333,10 @@ inline void Propagator::rebuild(const Eigen::Ref<const Eigen::MatrixXd>& K) {
 }
 
 template <class Inputs>
-void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
-                         const Eigen::Ref<const Eigen::VectorXd>& c, const Eigen::Ref<const Eigen::VectorXd>& r,
-                         const Inputs& input, Eigen::Ref<Eigen::VectorXd> out_mid,
+void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
+                         const Eigen::MatrixXd& A2, const Eigen::Ref<const Eigen::VectorXd>& c,
+                         const Eigen::Ref<const Eigen::VectorXd>& r, const Inputs& input,
+                         Eigen::Ref<Eigen::VectorXd> out_mid,
                          Eigen::Ref<Eigen::VectorXd> out_rad) const {
   const Eigen::MatrixXd& Bc = model_.Bc;
   out_mid.setZero();
@@ -337,43 +360,50 @@ void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, c
 inline void Propagator::step(const Eigen::Ref<const Eigen::VectorXd>& x_mid,
                              const Eigen::Ref<const Eigen::VectorXd>& x_rad,
                              const Eigen::Ref<const Eigen::VectorXd>& u_mid,
-                             const Eigen::Ref<const Eigen::VectorXd>& u_rad, Eigen::Ref<Eigen::VectorXd> out_mid,
+                             const Eigen::Ref<const Eigen::VectorXd>& u_rad,
+                             Eigen::Ref<Eigen::VectorXd> out_mid,
                              Eigen::Ref<Eigen::VectorXd> out_rad) const {
   constexpr const char* kWhere = "interval::Propagator::step";
   require_ready(kWhere);
   check_state(kWhere, x_mid, x_rad);
   if (u_mid.size() != m_ || u_rad.size() != m_)
-    detail::throw_invalid(std::string(kWhere) + ": input box has " + std::to_string(u_mid.size()) + " and " +
-                          std::to_string(u_rad.size()) + " rows, expected " + std::to_string(m_));
-  if (!(u_rad.array() >= 0.0).all()) detail::throw_invalid(std::string(kWhere) + ": u_rad must be >= 0");
+    detail::throw_invalid(std::string(kWhere) + ": input box has " + std::to_string(u_mid.size()) +
+                          " and " + std::to_string(u_rad.size()) + " rows, expected " +
+                          std::to_string(m_));
+  if (!(u_rad.array() >= 0.0).all())
+    detail::throw_invalid(std::string(kWhere) + ": u_rad must be >= 0");
   if (out_mid.size() != nx_ || out_rad.size() != nx_)
-    detail::throw_invalid(std::string(kWhere) + ": outputs must have " + std::to_string(nx_) + " rows");
+    detail::throw_invalid(std::string(kWhere) + ": outputs must have " + std::to_string(nx_) +
+                          " rows");
   for (const auto* in : {&x_mid, &x_rad, &u_mid, &u_rad})
     if (detail::overlaps(in->data(), in->size(), out_mid.data(), nx_) ||
         detail::overlaps(in->data(), in->size(), out_rad.data(), nx_))
       detail::throw_invalid(std::string(kWhere) + ": outputs overlap inputs");
   if (detail::overlaps(out_mid.data(), nx_, out_rad.data(), nx_))
     detail::throw_invalid(std::string(kWhere) + ": out_mid overlaps out_rad");
-  enclose(model_.Tc, A1_0_, A2_0_, x_mid, x_rad,
-          [&](Eigen::Index k) {
-            const double a = std::abs(u_mid(k)) + u_rad(k);
-            return InputRow{u_mid(k), u_rad(k), a, a};
-          },
-          out_mid, out_rad);
+  enclose(
+      model_.Tc, A1_0_, A2_0_, x_mid, x_rad,
+      [&](Eigen::Index k) {
+        const double a = std::abs(u_mid(k)) + u_rad(k);
+        return InputRow{u_mid(k), u_rad(k), a, a};
+      },
+      out_mid, out_rad);
 }
 
 inline void Propagator::policy_input(const Eigen::Ref<const Eigen::MatrixXd>& K,
                                      const Eigen::Ref<const Eigen::VectorXd>& e_mid,
                                      const Eigen::Ref<const Eigen::VectorXd>& e_rad,
                                      const Eigen::Ref<const Eigen::VectorXd>& x_mid,
-                                     const Eigen::Ref<const Eigen::VectorXd>& x_rad, Eigen::Ref<Eigen::VectorXd> u_mid,
+                                     const Eigen::Ref<const Eigen::VectorXd>& x_rad,
+                                     Eigen::Ref<Eigen::VectorXd> u_mid,
                                      Eigen::Ref<Eigen::VectorXd> u_rad) const {
   constexpr const char* kWhere = "interval::Propagator::policy_input";
   require_ready(kWhere);
   check_state(kWhere, x_mid, x_rad);
   check_policy(kWhere, K, e_mid, e_rad);
   if (u_mid.size() != m_ || u_rad.size() != m_)
-    detail::throw_invalid(std::string(kWhere) + ": outputs must have " + std::to_string(m_) + " rows");
+    detail::throw_invalid(std::string(kWhere) + ": outputs must have " + std::to_string(m_) +
+                          " rows");
   for (const auto* in : {&e_mid, &e_rad, &x_mid, &x_rad})
     if (detail::overlaps(in->data(), in->size(), u_mid.data(), m_) ||
         detail::overlaps(in->data(), in->size(), u_rad.data(), m_))
@@ -388,16 +418,19 @@ inline void Propagator::policy_input(const Eigen::Ref<const Eigen::MatrixXd>& K,
 }
 
 template <class Visit>
-int Propagator::project(const Eigen::Ref<const Eigen::MatrixXd>& K, const Eigen::Ref<const Eigen::VectorXd>& e_mid,
-                        const Eigen::Ref<const Eigen::VectorXd>& e_rad, const Eigen::Ref<const Eigen::VectorXd>& x_mid,
-                        const Eigen::Ref<const Eigen::VectorXd>& x_rad, int horizon, Visit&& visit) {
+int Propagator::project(const Eigen::Ref<const Eigen::MatrixXd>& K,
+                        const Eigen::Ref<const Eigen::VectorXd>& e_mid,
+                        const Eigen::Ref<const Eigen::VectorXd>& e_rad,
+                        const Eigen::Ref<const Eigen::VectorXd>& x_mid,
+                        const Eigen::Ref<const Eigen::VectorXd>& x_rad, int horizon,
+                        Visit&& visit) {
   constexpr const char* kWhere = "interval::Propagator::project";
   require_ready(kWhere);
   check_state(kWhere, x_mid, x_rad);
   check_policy(kWhere, K, e_mid, e_rad);
   if (horizon < 0 || horizon > max_horizon_)
-    detail::throw_invalid(std::string(kWhere) + ": horizon " + std::to_string(horizon) + " outside [0, " +
-                          std::to_string(max_horizon_) + "]");
+    detail::throw_invalid(std::string(kWhere) + ": horizon " + std::to_string(horizon) +
+                          " outside [0, " + std::to_string(max_horizon_) + "]");
   if (!cache_valid_ || K_cache_ != K) {
     cache_valid_ = false;
     K_cache_ = K;
@@ -416,7 +449,8 @@ int Propagator::project(const Eigen::Ref<const Eigen::MatrixXd>& K, const Eigen:
       InputRow& row = rows_[uk];
       mask_[uk] = lo >= u_lo_(k) && hi <= u_hi_(k);
       if (mask_[uk]) {  // L: u_k = e_k − K_k X for every X and e in their boxes
-        row = {e_mid(k), e_rad(k), std::max(std::abs(lo), std::abs(hi)), std::abs(e_mid(k)) + e_rad(k)};
+        row = {e_mid(k), e_rad(k), std::max(std::abs(lo), std::abs(hi)),
+               std::abs(e_mid(k)) + e_rad(k)};
       } else {
         double a, b;
         saturated_box(k, lo, hi, &a, &b, &row.mid, &row.rad);
@@ -428,8 +462,9 @@ int Propagator::project(const Eigen::Ref<const Eigen::MatrixXd>& K, const Eigen:
       rebuild(K);
       ++last_rebuilds_;
     }
-    enclose(Mc_, A1_, A2_, c, r, [this](Eigen::Index k) { return rows_[static_cast<std::size_t>(k)]; },
-            tube_mid_.col(j), tube_rad_.col(j));
+    enclose(
+        Mc_, A1_, A2_, c, r, [this](Eigen::Index k) { return rows_[static_cast<std::size_t>(k)]; },
+        tube_mid_.col(j), tube_rad_.col(j));
     done = j;
     const Eigen::Ref<const Eigen::VectorXd> mid_j(tube_mid_.col(j));
     const Eigen::Ref<const Eigen::VectorXd> rad_j(tube_rad_.col(j));

@@ -179,7 +179,9 @@ Decision Sherpa::filter(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u) {
   d.mode = Mode::kLastResort;
   switch (p_.last_resort) {
     case LastResort::kBackupGain:
-      if (have_plan_gain_) apply_gain(plan_K_, in, u); else for (int r : p_.agent_rows) u(r) = std::min(p_.u_upper(r), std::max(p_.u_lower(r), 0.0));
+      // The last certified backup gain; before any certificate, the agent's own gain without
+      // its excitation (a zero input would abandon a marginally stable plant).
+      if (have_plan_gain_) apply_gain(plan_K_, in, u); else apply_gain(in.K_policy, in, u);
       break;
     case LastResort::kZeroInput:
       for (int r : p_.agent_rows) u(r) = std::min(p_.u_upper(r), std::max(p_.u_lower(r), 0.0));

@@ -24,7 +24,7 @@
 namespace scl::safety {
 
 enum class LastResort {
-  kBackupGain,   ///< keep applying the last certified backup gain (default)
+  kBackupGain,   ///< the last certified backup gain, else the agent's gain (default)
   kZeroInput,    ///< agent inputs to zero
   kPassThrough,  ///< apply the agent's proposal (the original's behaviour; must be chosen)
 };
