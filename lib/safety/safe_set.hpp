@@ -5,6 +5,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "interval/propagation.hpp"
+
 namespace scl::safety {
 
 /// Per restricted state: the FSS (outside is fatal) and the SSS, which starts empty and grows to
@@ -21,7 +23,9 @@ class SafeSet {
     for (std::size_t i = 0; i < restricted_.size(); ++i) {
       const auto j = static_cast<Eigen::Index>(i);
       const int s = restricted_[i];
-      if (!(mid(s) - rad(s) >= lower_(j) && mid(s) + rad(s) <= upper_(j))) return false;
+      // Outward-rounded ends, so the test is rigorous for a sound enclosure.
+      if (!(interval::inf(mid(s), rad(s)) >= lower_(j) && interval::sup(mid(s), rad(s)) <= upper_(j)))
+        return false;
     }
     return true;
   }

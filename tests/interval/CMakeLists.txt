@@ -1,0 +1,1 @@
+scl_add_test(interval SOURCES propagation_test.cpp LIBS scl::interval)
