@@ -149,3 +149,35 @@ TEST_CASE("non-finite data are rejected, not propagated", "[agent]") {
   CHECK(out.status == UpdateStatus::kNonFinite);
   CHECK(learner.H() == H0);
 }
+
+TEST_CASE("the constant feature absorbs a constant cost offset exactly", "[agent]") {
+  Rng rng(21);
+  const Eigen::Index nx = 3, m = 1;
+  const double gamma = 0.8, offset = 5.0;
+  const Eigen::MatrixXd T = random_matrix(rng, nx, nx, 0.4);
+  const Eigen::MatrixXd B = random_matrix(rng, nx, m);
+  const Eigen::MatrixXd Q1 = random_spd(rng, nx);
+  const Eigen::MatrixXd R = random_spd(rng, m);
+  const Eigen::MatrixXd H0 = random_spd(rng, nx + m);
+  for (bool constant : {true, false}) {
+    LearnerOptions opt;
+    opt.sample_factor = 3;
+    opt.constant_feature = constant;
+    QLearner learner(opt, nx, m, gamma, H0);
+    const Eigen::MatrixXd K0 = learner.K();
+    for (Eigen::Index k = 0; k < learner.epoch_length(); ++k) {
+      const Eigen::VectorXd X = random_matrix(rng, nx, 1);
+      const Eigen::VectorXd u = -K0 * X + random_matrix(rng, m, 1);
+      learner.observe(X, u, X.dot(Q1 * X) + u.dot(R * u) + offset, T * X + B * u);
+    }
+    Eigen::MatrixXd Phi = Eigen::MatrixXd::Zero(nx + m, nx + m);
+    Phi.topLeftCorner(nx, nx) = Q1;
+    Phi.bottomRightCorner(m, m) = R;
+    const Eigen::MatrixXd M = closed_loop_map(T, B, K0);
+    const Eigen::MatrixXd expected = Phi + gamma * M.transpose() * H0 * M;
+    const double err = (learner.H() - expected).norm() / expected.norm();
+    INFO("constant feature " << constant << ": relative error " << err);
+    if (constant) CHECK(err < kEpochTol);
+    else CHECK(err > 1e-6);  // the offset is forced into H
+  }
+}
