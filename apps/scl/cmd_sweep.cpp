@@ -92,6 +92,7 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
               m.fss_entries = st.fss_entries;
               m.tracking_rmse = st.tracking_rmse;
               m.wall_seconds = st.wall_seconds;
+              m.interventions = st.interventions;
               row.stages.push_back(m);
             }
             row.ok = true;
@@ -133,25 +134,20 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
 
   // summary.csv: complete or absent, like every result file.
   const auto summary = dir / "summary.csv";
-  const auto tmp = dir / fmt::format("summary.csv.tmp.{}", ::getpid());
   int failures = 0;
-  {
-    std::ofstream csv(tmp);
-    csv << "seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds\n";
-    for (const auto& row : rows) {
-      if (!row.ok) {
-        ++failures;
-        continue;
-      }
-      for (std::size_t s = 0; s < row.stages.size(); ++s) {
-        const auto& m = row.stages[s];
-        csv << fmt::format("{},{},{},{:.10g},{},{:.10g},{:.6f}\n", row.seed, s, m.stabilising ? 1 : 0,
-                           m.gain_error, m.fss_entries, m.tracking_rmse, m.wall_seconds);
-      }
+  std::vector<io::SummaryRow> table;
+  for (const auto& row : rows) {
+    if (!row.ok) {
+      ++failures;
+      continue;
     }
-    if (!csv.good()) throw RunError("cannot write " + tmp.string());
+    for (std::size_t s = 0; s < row.stages.size(); ++s) {
+      const auto& m = row.stages[s];
+      table.push_back({row.seed, static_cast<int>(s), m.stabilising, m.gain_error, m.fss_entries,
+                       m.tracking_rmse, m.wall_seconds, m.interventions, base.name});
+    }
   }
-  std::filesystem::rename(tmp, summary);
+  io::write_summary_csv(table, summary.string());
   // Stabilising rate after the last stage, for the log.
   int stab = 0, complete = 0;
   for (const auto& row : rows)

@@ -14,6 +14,8 @@ void add_validate_command(CLI::App& app, Globals& globals);
 void add_optimum_command(CLI::App& app, Globals& globals);
 void add_sweep_command(CLI::App& app, Globals& globals);
 void add_bench_command(CLI::App& app, Globals& globals);
+void add_merge_command(CLI::App& app, Globals& globals);
+void add_stats_command(CLI::App& app, Globals& globals);
 
 /// `scl` with no subcommand: the default experiment, default output path.
 int run_default(const Globals& globals);

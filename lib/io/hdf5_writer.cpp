@@ -337,9 +337,8 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
 }
 
 /// Writes the whole file at `file_path`; every handle is closed when this returns or throws.
-/// `created` is set once the file exists, so that only a file of ours is ever removed.
-void write_file(const RunRecord& run, const std::string& file_path, bool& created) {
-  const Writer w;
+/// Creates the file; `created` is set once it exists, so that only a file of ours is removed.
+Handle create_file(const std::string& file_path, bool& created) {
   Handle fcpl = checked(H5Pcreate(H5P_FILE_CREATE), H5Pclose, "create file creation property list");
   check(H5Pset_obj_track_times(fcpl.get(), false), "disable root group timestamps");
   Handle fapl = checked(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "create file access property list");
@@ -347,6 +346,12 @@ void write_file(const RunRecord& run, const std::string& file_path, bool& create
   Handle file = checked(H5Fcreate(file_path.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()),
                         H5Fclose, "create file");
   created = true;
+  return file;
+}
+
+void write_file(const RunRecord& run, const std::string& file_path, bool& created) {
+  const Writer w;
+  Handle file = create_file(file_path, created);
   {
     const Group root{checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"),
                      "/"};
@@ -363,13 +368,46 @@ void write_file(const RunRecord& run, const std::string& file_path, bool& create
   check(file.close(), "close file");
 }
 
-}  // namespace
 
-void write_hdf5(const RunRecord& run, const std::string& path) {
-  require(run.stages.size() <= static_cast<std::size_t>(std::numeric_limits<int>::max()), path,
-          "too many stages");
-  for (std::size_t i = 0; i < run.stages.size(); ++i) validate_stage(run.stages[i], i, path);
+void write_summary_file(const std::vector<SummaryRow>& rows, const std::string& file_path, bool& created) {
+  const Writer w;
+  Handle file = create_file(file_path, created);
+  {
+    const Group root{checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"), "/"};
+    const auto n = static_cast<hsize_t>(rows.size());
+    std::vector<std::uint64_t> seed;
+    std::vector<std::int32_t> stage, stabilising;
+    std::vector<std::int64_t> fss, interventions;
+    std::vector<double> gain, rmse, wall;
+    std::vector<std::string> config;
+    for (const auto& r : rows) {
+      seed.push_back(r.seed);
+      stage.push_back(r.stage);
+      stabilising.push_back(r.stabilising ? 1 : 0);
+      fss.push_back(r.fss_entries);
+      interventions.push_back(r.interventions);
+      gain.push_back(r.gain_error);
+      rmse.push_back(r.tracking_rmse);
+      wall.push_back(r.wall_seconds);
+      config.push_back(r.config);
+    }
+    w.dataset(root, "seed", H5T_STD_U64LE, H5T_NATIVE_UINT64, {n}, seed.data());
+    w.dataset(root, "stage", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, stage.data());
+    w.dataset(root, "stabilising", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, stabilising.data());
+    w.dataset(root, "gain_error", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, gain.data());
+    w.dataset(root, "fss_entries", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, fss.data());
+    w.dataset(root, "tracking_rmse", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, rmse.data());
+    w.dataset(root, "wall_seconds", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, wall.data());
+    w.dataset(root, "interventions", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, interventions.data());
+    w.attr(root, "config_per_row", config);
+  }
+  check(file.close(), "close file");
+}
 
+/// Runs `write(tmp, created)` into a temporary next to `path` and renames it into place; on
+/// failure no file is left at `path` (an existing one is untouched).
+template <class Write>
+void write_atomically(const std::string& path, Write&& write) {
   const std::string tmp = fmt::format("{}.tmp.{}", path, ::getpid());
   // Remove only what this call made: a failed H5Fcreate may leave a partial file behind, but
   // something already at `tmp` (not a file HDF5 can truncate, say) is not ours.
@@ -383,7 +421,7 @@ void write_hdf5(const RunRecord& run, const std::string& path) {
   const std::lock_guard<std::mutex> lock(detail::library_mutex());
   try {
     const detail::SilenceErrors silence;
-    write_file(run, tmp, created);
+    write(tmp, created);
   } catch (const detail::Hdf5Error& e) {
     clean_up();
     throw RunError(fmt::format("{}: cannot write result: {}", path, e.what()));
@@ -397,6 +435,19 @@ void write_hdf5(const RunRecord& run, const std::string& path) {
     throw RunError(
         fmt::format("{}: cannot write result: rename from {}: {}", path, tmp, error_text(err)));
   }
+}
+
+}  // namespace
+
+void write_hdf5(const RunRecord& run, const std::string& path) {
+  require(run.stages.size() <= static_cast<std::size_t>(std::numeric_limits<int>::max()), path,
+          "too many stages");
+  for (std::size_t i = 0; i < run.stages.size(); ++i) validate_stage(run.stages[i], i, path);
+  write_atomically(path, [&](const std::string& tmp, bool& created) { write_file(run, tmp, created); });
+}
+
+void write_summary_hdf5(const std::vector<SummaryRow>& rows, const std::string& path) {
+  write_atomically(path, [&](const std::string& tmp, bool& created) { write_summary_file(rows, tmp, created); });
 }
 
 void ensure_writable(const std::string& path) {

@@ -4,6 +4,8 @@
 // layout. HDF5 itself is confined to lib/io/*.cpp.
 #include <cstdint>
 #include <string>
+
+#include "io/summary_table.hpp"
 #include <vector>
 
 #include "experiment/record.hpp"
@@ -64,5 +66,9 @@ struct RunSummary {
 /// @throws scl::RunError "<path>: not an scl result: <reason>" if the file cannot be opened or
 ///   lacks a required group or attribute (or one has the wrong type or shape).
 RunSummary read_summary(const std::string& path);
+
+/// summary.h5: one dataset per summary column (config names as the attribute
+/// `config_per_row`); written atomically. @throws RunError.
+void write_summary_hdf5(const std::vector<SummaryRow>& rows, const std::string& path);
 
 }  // namespace scl::io

@@ -55,6 +55,21 @@ std::string read_file(const fs::path& p) {
   return ss.str();
 }
 
+/// summary.csv without its wall_seconds column (the one value that changes from run to run).
+std::string strip_wall(const std::string& csv) {
+  std::stringstream in(csv), out;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    for (std::string c; std::getline(ss, c, ',');) f.push_back(c);
+    if (f.size() > 6) f.erase(f.begin() + 6);
+    for (const auto& c : f) out << c << ",";
+    out << "\n";
+  }
+  return out.str();
+}
+
 const std::string kSource = SCL_SOURCE_DIR;
 const std::string kOneMass = kSource + "/configs/msd/one_mass.yaml";
 
@@ -175,14 +190,8 @@ TEST_CASE("sweep: one file per run, summary.csv, same results for --jobs 1 and 2
   const std::string cfg = kSource + "/configs/msd/flat_offline.yaml";
   REQUIRE(run("sweep " + cfg + " --runs 4 --first-seed 5 --jobs 1 -q --out " + d1.string()).code == 0);
   REQUIRE(run("sweep " + cfg + " --runs 4 --first-seed 5 --jobs 2 -q --out " + d2.string()).code == 0);
-  auto strip_wall = [](const std::string& csv) {
-    std::stringstream in(csv), out;
-    std::string line;
-    while (std::getline(in, line)) out << line.substr(0, line.rfind(',')) << "\n";
-    return out.str();
-  };
   const std::string s1 = read_file(d1 / "summary.csv");
-  CHECK(s1.rfind("seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds\n", 0) == 0);
+  CHECK(s1.rfind("seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds", 0) == 0);
   CHECK(strip_wall(s1) == strip_wall(read_file(d2 / "summary.csv")));
   CHECK(std::count(s1.begin(), s1.end(), '\n') == 5);
   for (int seed = 5; seed < 9; ++seed) {
@@ -190,4 +199,42 @@ TEST_CASE("sweep: one file per run, summary.csv, same results for --jobs 1 and 2
     CHECK(fs::exists(d1 / f));
     CHECK(shell("h5diff -q --exclude-attribute /stages " + (d1 / f).string() + " " + (d2 / f).string()) == 0);
   }
+}
+
+TEST_CASE("sharded sweeps merge to the unsharded summary; stats reads it", "[apps]") {
+  const auto root = temp_dir("shards");
+  const std::string cfg = kSource + "/configs/msd/flat_offline.yaml";
+  std::string dirs;
+  for (int i = 0; i < 3; ++i) {
+    const auto d = root / ("s" + std::to_string(i));
+    REQUIRE(run("sweep " + cfg + " --runs 7 --shard " + std::to_string(i) + "/3 -q --out " + d.string()).code == 0);
+    dirs += " " + d.string();
+  }
+  REQUIRE(run("sweep " + cfg + " --runs 7 -q --out " + (root / "all").string()).code == 0);
+  const auto merged = run("merge" + dirs + " --out " + (root / "merged").string());
+  INFO(merged.output);
+  REQUIRE(merged.code == 0);
+  CHECK(strip_wall(read_file(root / "merged" / "summary.csv")) == strip_wall(read_file(root / "all" / "summary.csv")));
+  CHECK(fs::exists(root / "merged" / "summary.h5"));
+  const auto stats = run("stats " + (root / "merged" / "summary.csv").string());
+  CHECK(stats.code == 0);
+  CHECK(stats.output.find("flat_offline") != std::string::npos);
+  CHECK(run("sweep " + cfg + " --runs 3 --shard 3/3 --out " + (root / "bad").string()).code == 2);
+}
+
+TEST_CASE("--resume skips complete runs and redoes missing ones", "[apps]") {
+  const auto d = temp_dir("resume");
+  const std::string cfg = kSource + "/configs/msd/flat_offline.yaml";
+  REQUIRE(run("sweep " + cfg + " --runs 4 -q --out " + d.string()).code == 0);
+  const auto before = fs::last_write_time(d / "flat_offline-seed1.h5");
+  fs::remove(d / "flat_offline-seed3.h5");
+  write_file(d / "flat_offline-seed4.h5", "not an HDF5 file");  // a corrupt leftover
+  const auto res = run("sweep " + cfg + " --runs 4 --resume --out " + d.string());
+  INFO(res.output);
+  REQUIRE(res.code == 0);
+  CHECK(res.output.find("2 resumed") != std::string::npos);
+  CHECK(fs::last_write_time(d / "flat_offline-seed1.h5") == before);
+  CHECK(fs::exists(d / "flat_offline-seed3.h5"));
+  const std::string summary = read_file(d / "summary.csv");
+  CHECK(std::count(summary.begin(), summary.end(), '\n') == 5);
 }

@@ -1,0 +1,80 @@
+// scl stats SUMMARY...: per config and stage, the run count, the stabilising and FSS-entry rates
+// with 95 % Wilson score intervals, gain-error and RMSE quantiles, interventions and wall time.
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <map>
+
+#include "commands.hpp"
+#include "common.hpp"
+#include "io/summary_table.hpp"
+
+namespace scl::app {
+
+namespace {
+
+/// 95 % Wilson score interval for k successes in n trials.
+std::pair<double, double> wilson(std::size_t k, std::size_t n) {
+  if (n == 0) return {std::nan(""), std::nan("")};
+  const double z = 1.959963984540054, nn = static_cast<double>(n), p = static_cast<double>(k) / nn;
+  const double centre = (p + z * z / (2 * nn)) / (1 + z * z / nn);
+  const double half = z * std::sqrt(p * (1 - p) / nn + z * z / (4 * nn * nn)) / (1 + z * z / nn);
+  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
+}
+
+/// Quantile q of the finite values (linear interpolation); NaN if none.
+double quantile(std::vector<double> v, double q) {
+  v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }), v.end());
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  const double pos = q * static_cast<double>(v.size() - 1);
+  const auto lo = static_cast<std::size_t>(std::floor(pos));
+  const std::size_t hi = std::min(v.size() - 1, lo + 1);
+  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
+}
+
+}  // namespace
+
+void add_stats_command(CLI::App& app, Globals& globals) {
+  auto inputs = std::make_shared<std::vector<std::string>>();
+  CLI::App* cmd = app.add_subcommand("stats", "statistics of sweep summaries, per config and stage");
+  cmd->add_option("summary", *inputs, "summary.csv files (or directories holding one)")->required();
+  cmd->callback([inputs, &globals]() {
+    namespace fs = std::filesystem;
+    std::map<std::pair<std::string, int>, std::vector<io::SummaryRow>> groups;
+    for (const auto& in : *inputs) {
+      const fs::path p = fs::is_directory(in) ? fs::path(in) / "summary.csv" : fs::path(in);
+      for (auto r : io::read_summary_csv(p.string())) {
+        if (r.config.empty()) r.config = p.parent_path().filename().string();
+        groups[{r.config, r.stage}].push_back(r);
+      }
+    }
+    fmt::print("{:<26} {:>5} {:>5} {:>22} {:>22} {:>30} {:>20} {:>9} {:>12}\n", "config", "stage", "runs",
+               "stabilising [95% CI]", "FSS entry [95% CI]", "gain error q10/q50/q90", "RMSE q50 (q90)",
+               "interv.", "wall q50 [s]");
+    for (const auto& [key, rows] : groups) {
+      const std::size_t n = rows.size();
+      std::size_t stab = 0, fss = 0;
+      std::vector<double> ge, rmse, wall, interv;
+      for (const auto& r : rows) {
+        stab += r.stabilising;
+        fss += r.fss_entries > 0;
+        ge.push_back(r.gain_error);
+        rmse.push_back(r.tracking_rmse);
+        wall.push_back(r.wall_seconds);
+        interv.push_back(static_cast<double>(r.interventions));
+      }
+      const auto [s_lo, s_hi] = wilson(stab, n);
+      const auto [f_lo, f_hi] = wilson(fss, n);
+      fmt::print("{:<26} {:>5} {:>5} {:>6.1f}% [{:>5.1f}, {:>5.1f}] {:>6.1f}% [{:>5.1f}, {:>5.1f}] {:>9.3g} {:>9.3g} {:>9.3g} {:>10.3g} ({:>7.3g}) {:>9.0f} {:>12.4f}\n",
+                 key.first, key.second, n, 100.0 * stab / n, 100 * s_lo, 100 * s_hi, 100.0 * fss / n,
+                 100 * f_lo, 100 * f_hi, quantile(ge, 0.1), quantile(ge, 0.5), quantile(ge, 0.9),
+                 quantile(rmse, 0.5), quantile(rmse, 0.9), quantile(interv, 0.5), quantile(wall, 0.5));
+    }
+    globals.exit_code = kOk;
+  });
+}
+
+}  // namespace scl::app

@@ -1,0 +1,71 @@
+#include "io/summary_table.hpp"
+
+#include <fmt/format.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include "common/error.hpp"
+
+namespace scl::io {
+
+void write_summary_csv(const std::vector<SummaryRow>& rows, const std::string& path) {
+  const std::string tmp = fmt::format("{}.tmp.{}", path, ::getpid());
+  {
+    std::ofstream csv(tmp);
+    csv << kSummaryHeader << "\n";
+    for (const auto& r : rows)
+      csv << fmt::format("{},{},{},{:.10g},{},{:.10g},{:.6f},{},{}\n", r.seed, r.stage, r.stabilising ? 1 : 0,
+                         r.gain_error, r.fss_entries, r.tracking_rmse, r.wall_seconds, r.interventions,
+                         r.config);
+    csv.flush();
+    if (!csv.good()) {
+      std::remove(tmp.c_str());
+      throw RunError(path + ": cannot write summary");
+    }
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    throw RunError(path + ": cannot write summary (rename failed)");
+  }
+}
+
+std::vector<SummaryRow> read_summary_csv(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path + ": cannot open summary");
+  std::string line;
+  if (!std::getline(in, line) || line.rfind("seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds", 0) != 0)
+    throw InputError(path + ":1: expected the summary.csv header (" + std::string(kSummaryHeader) + ")");
+  std::vector<SummaryRow> rows;
+  for (int number = 2; std::getline(in, line); ++number) {
+    if (line.empty()) continue;
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    for (std::string cell; std::getline(ss, cell, ',');) f.push_back(cell);
+    if (f.size() != 7 && f.size() != 9)
+      throw InputError(fmt::format("{}:{}: expected 7 or 9 columns, got {}", path, number, f.size()));
+    try {
+      SummaryRow r;
+      std::size_t used = 0;
+      r.seed = std::stoull(f[0], &used);
+      r.stage = std::stoi(f[1]);
+      r.stabilising = std::stoi(f[2]) != 0;
+      r.gain_error = std::stod(f[3]);
+      r.fss_entries = std::stoll(f[4]);
+      r.tracking_rmse = std::stod(f[5]);
+      r.wall_seconds = std::stod(f[6]);
+      if (f.size() == 9) {
+        r.interventions = std::stoll(f[7]);
+        r.config = f[8];
+      }
+      rows.push_back(r);
+    } catch (const std::exception&) {
+      throw InputError(fmt::format("{}:{}: expected numbers in the first columns, got \"{}\"", path, number, line));
+    }
+  }
+  return rows;
+}
+
+}  // namespace scl::io
