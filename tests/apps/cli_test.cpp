@@ -238,3 +238,30 @@ TEST_CASE("--resume skips complete runs and redoes missing ones", "[apps]") {
   const std::string summary = read_file(d / "summary.csv");
   CHECK(std::count(summary.begin(), summary.end(), '\n') == 5);
 }
+
+TEST_CASE("--emit-slurm writes a job array and a dependent merge (run by a stand-in sbatch)", "[apps]") {
+  // No Slurm here: a stand-in `sbatch` runs the submitted script at once, once per array index,
+  // which checks the emitted script's logic end to end (a real-Slurm test is still to come).
+  const auto d = temp_dir("slurm");
+  const auto bin = d / "bin";
+  fs::create_directories(bin);
+  write_file(bin / "sbatch",
+             "#!/usr/bin/env bash\n"
+             "script=$(mktemp); cat > \"$script\"\n"
+             "range=$(sed -n 's/^#SBATCH --array=\\([0-9]*\\)-\\([0-9]*\\)$/\\1 \\2/p' \"$script\")\n"
+             "if [ -n \"$range\" ]; then set -- $range; for i in $(seq $1 $2); do\n"
+             "  SLURM_ARRAY_TASK_ID=$i bash \"$script\" || exit 1; done\n"
+             "else bash \"$script\" || exit 1; fi\n"
+             "echo 4242\n");
+  fs::permissions(bin / "sbatch", fs::perms::owner_all);
+  const std::string cfg = kSource + "/configs/msd/flat_offline.yaml";
+  const auto out = d / "out";
+  REQUIRE(run("sweep " + cfg + " --runs 6 --out " + out.string() + " --emit-slurm " + (d / "submit.sh").string() +
+              " --slurm-shards 3").code == 0);
+  const std::string script = read_file(d / "submit.sh");
+  CHECK(script.find("#SBATCH --array=0-2") != std::string::npos);
+  CHECK(script.find("--dependency=afterok:") != std::string::npos);
+  REQUIRE(shell("PATH=" + bin.string() + ":$PATH bash " + (d / "submit.sh").string() + " > /dev/null 2>&1") == 0);
+  REQUIRE(run("sweep " + cfg + " --runs 6 -q --out " + (d / "local").string()).code == 0);
+  CHECK(strip_wall(read_file(out / "summary.csv")) == strip_wall(read_file(d / "local" / "summary.csv")));
+}
