@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <mutex>
@@ -138,7 +139,8 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
   const int count = last - first;
   std::vector<RunRow> rows(static_cast<std::size_t>(count));
   std::atomic<int> next{0};
-  std::atomic<int> done_count{0}, resumed{0};
+  std::atomic<int> done_count{0}, resumed{0}, failed_count{0};
+  const auto start = std::chrono::steady_clock::now();
   std::mutex print_mutex;
   auto worker = [&]() {
     for (int i = next++; i < count; i = next++) {
@@ -183,12 +185,15 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
       } catch (const std::exception& e) {
         row.error = e.what();
         std::lock_guard<std::mutex> lock(print_mutex);
-        fmt::print(stderr, "scl sweep: run seed {} failed: {}\n", row.seed, e.what());
+        fmt::print(stderr, "\nscl sweep: run seed {} failed: {}\n", row.seed, e.what());
+        ++failed_count;
       }
       const int d = ++done_count;
       if (!globals.quiet && isatty(2)) {
         std::lock_guard<std::mutex> lock(print_mutex);
-        fmt::print(stderr, "\r  {}/{} runs", d, count);
+        const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        const double eta = d > resumed ? elapsed / (d - resumed) * (count - d) : 0.0;
+        fmt::print(stderr, "\r  {}/{} runs, {} failed, ETA {:.0f} s   ", d, count, failed_count.load(), eta);
       }
     }
   };
