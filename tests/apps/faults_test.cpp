@@ -98,8 +98,12 @@ TEST_CASE("an output directory that vanishes during the run is an error, not a c
 
   args.push_back("--out");
   args.push_back((outdir / "r.h5").string());
-  const int code = run_and_signal(args, 0, std::chrono::milliseconds(1000), dir / "log",
-                                  [&] { fs::remove_all(outdir); });
+  // Remove the directory mid-run, then interrupt so the run tries to write its partial result
+  // at once (rather than after the whole run, which takes minutes under sanitizers).
+  const int code = run_and_signal(args, SIGTERM, std::chrono::milliseconds(1000), dir / "log", [&] {
+    fs::remove_all(outdir);
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  });
   const std::string log = read(dir / "log");
   INFO(log);
   CHECK(code == 1);
