@@ -1,0 +1,95 @@
+# MSD safe curriculum (issue 4; thesis §8.4, Table 8.2): the curriculum of
+# configs/msd/curriculum.yaml with measurement noise σ = 0.0012 on every plant state and the
+# SHERPA safety filter fed by online least-squares identification (growing window, first
+# estimate after 9·(p² + n(n+m)) samples, √3σ uniform bounds — thesis §8.5.2).
+# SHERPA, Table 8.2: 10 backup candidates per certification, 10 action tries, backup store of 10,
+# projection 16–21 steps (the authors' code accepts 16–21 for the thesis' "20"), FSS ±0.5 m on
+# the restricted state m3.x (the last mass), sensor reach 0.1 m, α = 10 % random candidates,
+# δ = 0.2 on every position and velocity. Options for the original's flaws (each documented in
+# the README): keep_excitation false (the original drops the PE during interventions; set it
+# true for the thesis' recommendation), noise_in_initial true, include_supervisor true.
+# Otherwise as configs/msd/curriculum.yaml: 1-MSD (mass m3 alone) → 2-MSD (m2, m3) → 3-MSD
+# (Table 1), each new mass inserted at the wall, 50 s online per stage. The last
+# mass tracks a 0.1 m sinusoid, the others are regulated. Kernel entries are carried from stage
+# to stage by signal name (m3.x, m3.v, m3.f, ref, ...); new entries start from identity.
+# Q = 1e5 per error, R = 10, γ = 0.8, PE N(0, 1.5), bounds ±5 N, x0 ∈ [−0.2, 0.2] m,
+# v0 ∈ [−0.25, 0.25] m/s (thesis §8.2–8.3, Tables 1–2). The reference frequency is not stated
+# in the thesis; ω = 1 rad/s as in every MSD config. Stage masses: m2 (m = 0.8, k = 3, c = −1)
+# and m1 (m = 0.3, k = −1, c = 6) of Table 1; mass m3 alone is stable ({−1.734, −5.766}).
+# sample_factor 3: epochs of 3·d(d+1)/2 transitions (the thesis' sensitivity study uses 5, which
+# gives fewer updates per stage; `--set` it to compare).
+name: safe_curriculum
+description: "MSD curriculum with noise 0.0012 and SHERPA (thesis §8.4, Table 8.2)"
+seed: 1
+defaults:
+  dt: 0.01
+  duration: 50
+  reference:
+    - {name: ref, amplitude: 0.1, frequency: 1.0, unit: rad/s, phase: [-1.5707963267948966, 1.5707963267948966]}
+  agent:
+    algorithm: vi
+    discount: 0.8
+    sample_factor: 3
+  excitation: {type: gaussian, mean: 0, std: 1.5}
+  noise: {mean: 0, std: 0.0012}
+  bounds: {lower: -5, upper: 5}
+  initial_state:
+    - {states: ["*.x"], range: [-0.2, 0.2]}
+    - {states: ["*.v"], range: [-0.25, 0.25]}
+  fatal_bounds:
+    - {state: m3.x, range: [-0.5, 0.5]}
+  transfer: {enabled: true, new_entries: identity}
+  sysid: {window: growing, sample_factor: 9, bound: uniform}
+  safety:
+    type: sherpa
+    restricted: [m3.x]
+    sensor_reach: 0.1
+    closeness:
+      - {states: ["*.x", "*.v"], delta: 0.2}
+    horizon: [16, 21]
+    backup_tries: 10
+    action_tries: 10
+    max_backups: 10
+    perturbation: 0.15
+    random_probability: 0.1
+    keep_excitation: false
+    noise_in_initial: true
+    include_supervisor: true
+    last_resort: backup_gain
+stages:
+  - name: one_mass
+    plant:
+      type: mass_spring_damper
+      masses:
+        - {name: m3, m: 0.4, k: 4, c: 3}
+    agent: {inputs: [m3.f]}
+    task:
+      errors:
+        - {state: m3.x, reference: ref, weight: 1.0e5}
+      input_weight: 10
+  - name: two_masses
+    plant:
+      type: mass_spring_damper
+      masses:
+        - {name: m2, m: 0.8, k: 3, c: -1}
+        - {name: m3, m: 0.4, k: 4, c: 3}
+    agent: {inputs: [m2.f, m3.f]}
+    task:
+      errors:
+        - {state: m2.x, weight: 1.0e5}
+        - {state: m3.x, reference: ref, weight: 1.0e5}
+      input_weight: 10
+  - name: three_masses
+    plant:
+      type: mass_spring_damper
+      masses:
+        - {name: m1, m: 0.3, k: -1, c: 6}
+        - {name: m2, m: 0.8, k: 3, c: -1}
+        - {name: m3, m: 0.4, k: 4, c: 3}
+    agent: {inputs: [m1.f, m2.f, m3.f]}
+    task:
+      errors:
+        - {state: m1.x, weight: 1.0e5}
+        - {state: m2.x, weight: 1.0e5}
+        - {state: m3.x, reference: ref, weight: 1.0e5}
+      input_weight: 10
