@@ -18,6 +18,16 @@ if(SCL_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+option(SCL_FUZZ "Build the libFuzzer targets in fuzz/ (clang; instruments the whole tree)" OFF)
+if(SCL_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "SCL_FUZZ needs clang: -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 add_compile_options(-Wall -Wextra -Wpedantic)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -36,4 +46,8 @@ add_subdirectory(apps)
 if(SCL_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+
+if(SCL_FUZZ)
+  add_subdirectory(fuzz)
 endif()

@@ -422,7 +422,10 @@ std::vector<hsize_t> open_ids() {
 }  // namespace
 
 extern "C" int LLVMFuzzerInitialize(int* /*argc*/, char*** /*argv*/) {
-  const char* dir = access("/dev/shm", W_OK) == 0 ? "/dev/shm" : std::getenv("TMPDIR");
+  // SCL_FUZZ_TMPDIR: a directory that scripts/fuzz removes afterwards (a crashing or timed-out
+  // process cannot remove its file). Else tmpfs if there is one.
+  const char* dir = std::getenv("SCL_FUZZ_TMPDIR");
+  if (dir == nullptr) dir = access("/dev/shm", W_OK) == 0 ? "/dev/shm" : std::getenv("TMPDIR");
   g_path = std::string(dir != nullptr ? dir : "/tmp") + "/scl-fuzz-hdf5-" +
            std::to_string(getpid()) + ".h5";
   std::atexit(remove_temp);

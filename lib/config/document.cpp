@@ -1,8 +1,10 @@
 #include "config/document.hpp"
 
+#include <yaml-cpp/eventhandler.h>
 #include <yaml-cpp/yaml.h>
 
 #include <cctype>
+#include <sstream>
 
 #include "common/error.hpp"
 
@@ -58,7 +60,10 @@ struct PathLink {
   }
 };
 
-/// yaml-cpp node -> Node. Aliases are expanded, so the node count is capped.
+/// Nesting limit of a converted document; the schema needs 7 levels (stages[0].plant.A[i][j]).
+constexpr std::size_t kMaxDepth = 128;
+
+/// yaml-cpp node -> Node. Aliases are expanded, so the node count and the depth are capped.
 class Converter {
  public:
   /// `with_lines` false: every node gets the bare source (used for --set values).
@@ -77,6 +82,17 @@ class Converter {
     Node n;
     // The mark of an empty value is the next token; the key is a better place to point at.
     n.mark = y.IsNull() ? fallback : mark(y.Mark());
+    // An alias inside its own anchor (`a: &a [*a]`) is a cycle that expands without end, one
+    // level per node, and yaml-cpp's nesting limit does not see it: without this the recursion
+    // overflows the stack long before kMaxNodes.
+    if (depth_ >= kMaxDepth) {
+      std::string where = path.str();
+      if (where.size() > 60) where = where.substr(0, 60) + "...";
+      throw InputError(n.mark.str() + ": " + where + ": the document nests deeper than " +
+                       std::to_string(kMaxDepth) +
+                       " levels (after expanding aliases; is an alias inside its own anchor?)");
+    }
+    const Deeper deeper(depth_);
     switch (y.Type()) {
       case YAML::NodeType::Scalar:
         n.kind = Node::Kind::kScalar;
@@ -112,9 +128,18 @@ class Converter {
   }
 
  private:
+  struct Deeper {  // one level of recursion, for its lifetime
+    explicit Deeper(std::size_t& depth) : depth_(++depth) {}
+    ~Deeper() { --depth_; }
+    Deeper(const Deeper&) = delete;
+    Deeper& operator=(const Deeper&) = delete;
+    std::size_t& depth_;
+  };
+
   std::shared_ptr<const std::string> source_;
   bool with_lines_;
   std::size_t count_{0};
+  std::size_t depth_{0};
 };
 
 std::string trim(const std::string& s) {
@@ -164,12 +189,67 @@ std::vector<PathStep> parse_path(const std::string& path, const std::string& whe
   return steps;
 }
 
+/// Where each document's root node starts (where the document starts if it has none), from a
+/// parse that builds nothing. It replaces YAML::LoadAll, which loops forever, allocating until
+/// the process is killed, when the parser stops consuming input, e.g. on a lone "," (yaml-cpp
+/// 0.7 and 0.8; jbeder/yaml-cpp#1040, fixed upstream by #1319). A document that starts where the
+/// previous one did is that stall.
+class DocumentRoots : public YAML::EventHandler {
+ public:
+  explicit DocumentRoots(const std::string& text) : text_(text) {}
+  std::vector<YAML::Mark> roots;
+
+  void OnDocumentStart(const YAML::Mark& mark) override {
+    if (started_ && mark.pos == start_.pos) {
+      const auto at = static_cast<std::size_t>(mark.pos);
+      throw YAML::ParserException(
+          mark, at < text_.size() ? "unexpected '" + text_.substr(at, 1) + "'" : "unexpected end");
+    }
+    started_ = true;
+    start_ = mark;
+    roots.push_back(mark);
+    root_pending_ = true;
+  }
+  void OnDocumentEnd() override {}
+  void OnNull(const YAML::Mark& mark, YAML::anchor_t) override { node(mark); }
+  void OnAlias(const YAML::Mark& mark, YAML::anchor_t) override { node(mark); }
+  void OnScalar(const YAML::Mark& mark, const std::string&, YAML::anchor_t,
+                const std::string&) override {
+    node(mark);
+  }
+  void OnSequenceStart(const YAML::Mark& mark, const std::string&, YAML::anchor_t,
+                       YAML::EmitterStyle::value) override {
+    node(mark);
+  }
+  void OnSequenceEnd() override {}
+  void OnMapStart(const YAML::Mark& mark, const std::string&, YAML::anchor_t,
+                  YAML::EmitterStyle::value) override {
+    node(mark);
+  }
+  void OnMapEnd() override {}
+
+ private:
+  void node(const YAML::Mark& mark) {
+    if (root_pending_) roots.back() = mark;
+    root_pending_ = false;
+  }
+  const std::string& text_;
+  YAML::Mark start_;
+  bool started_{false};
+  bool root_pending_{false};
+};
+
 }  // namespace
 
 Node parse_document(const std::string& text, const std::string& source) {
-  std::vector<YAML::Node> docs;
+  DocumentRoots docs(text);
+  YAML::Node doc;
   try {
-    docs = YAML::LoadAll(text);
+    std::istringstream in(text);
+    YAML::Parser parser(in);
+    while (parser.HandleNextDocument(docs)) {
+    }
+    if (docs.roots.size() == 1) doc = YAML::Load(text);
   } catch (const YAML::Exception& e) {
     Mark m{std::make_shared<const std::string>(source), e.mark.line + 1, e.mark.column + 1};
     if (e.mark.is_null()) m.line = m.column = 1;
@@ -177,16 +257,16 @@ Node parse_document(const std::string& text, const std::string& source) {
   }
   Converter c(source, true);
   const Mark start = c.mark(YAML::Mark());
-  if (docs.size() > 1)
-    throw InputError(c.mark(docs[1].Mark()).str() + ": expected one YAML document, got " +
-                     std::to_string(docs.size()));
-  if (docs.empty()) {
+  if (docs.roots.size() > 1)
+    throw InputError(c.mark(docs.roots[1]).str() + ": expected one YAML document, got " +
+                     std::to_string(docs.roots.size()));
+  if (docs.roots.empty()) {
     Node empty;
     empty.mark = start;
     return empty;
   }
   const std::string root;
-  return c.convert(docs[0], PathLink{nullptr, &root, 0}, start);
+  return c.convert(doc, PathLink{nullptr, &root, 0}, start);
 }
 
 void apply_override(Node& root, const std::string& assignment) {

@@ -80,7 +80,16 @@ auto wrap_invalid_argument(const Field& f, F&& build) {
 
 plant::LtiModel read_msd(const MapField& m, experiment::PlantSpec* out) {
   plant::MsdParams p;
-  for (const Field& item : read_list(m.need("masses"), true)) {
+  const Field masses = m.need("masses");
+  const std::vector<Field> items = read_list(masses, true);
+  // Each mass adds 2 states (and an input), so more masses than this exceed the kernel limit
+  // whatever the agent drives; rejected before mass_spring_damper builds a (2N)x(2N) matrix.
+  constexpr std::size_t kMaxMasses = (kMaxKernelDimension - 1) / 2;
+  if (items.size() > kMaxMasses)
+    masses.fail("expected at most " + std::to_string(kMaxMasses) + " masses (2 states each; " +
+                "the kernel dimension d = n + p + m_a is limited to " +
+                std::to_string(kMaxKernelDimension) + "), got " + std::to_string(items.size()));
+  for (const Field& item : items) {
     const MapField mm(item, {"name", "m", "k", "c"});
     plant::Mass mass;
     const Field name = mm.need("name");
