@@ -114,7 +114,7 @@ struct RunRow {
   std::uint64_t seed{0};
   bool ok{false};
   std::string error;
-  std::vector<experiment::StageMetrics> stages;
+  std::vector<io::SummaryRow> stages;  ///< one summary row per stage
 };
 
 int sweep_command(const SweepArgs& args, const Globals& globals) {
@@ -152,15 +152,11 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
         try {
           const io::RunSummary done = io::read_summary(file.string());
           if (done.complete && done.seed == row.seed) {
-            for (const auto& st : done.stages) {
-              experiment::StageMetrics m;
-              m.stabilising = st.stabilising;
-              m.gain_error = st.gain_error;
-              m.fss_entries = st.fss_entries;
-              m.tracking_rmse = st.tracking_rmse;
-              m.wall_seconds = st.wall_seconds;
-              m.interventions = st.interventions;
-              row.stages.push_back(m);
+            for (std::size_t s = 0; s < done.stages.size(); ++s) {
+              const auto& st = done.stages[s];
+              row.stages.push_back({row.seed, static_cast<int>(s), st.stabilising, st.gain_error,
+                                    st.fss_entries, st.tracking_rmse, st.wall_seconds,
+                                    st.interventions, base.name});
             }
             row.ok = true;
             ++resumed;
@@ -180,7 +176,12 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
         const auto record = experiment::run(spec, kVersion, opts);
         if (!record.complete) return;  // interrupted: no file for this run
         io::write_hdf5(record, file.string());
-        for (const auto& st : record.stages) row.stages.push_back(st.metrics);
+        for (std::size_t s = 0; s < record.stages.size(); ++s) {
+          const auto& m = record.stages[s].metrics;
+          row.stages.push_back({row.seed, static_cast<int>(s), m.stabilising, m.gain_error,
+                                m.fss_entries, m.tracking_rmse, m.wall_seconds, m.interventions,
+                                base.name});
+        }
         row.ok = true;
       } catch (const std::exception& e) {
         row.error = e.what();
@@ -211,11 +212,7 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
       ++failures;
       continue;
     }
-    for (std::size_t s = 0; s < row.stages.size(); ++s) {
-      const auto& m = row.stages[s];
-      table.push_back({row.seed, static_cast<int>(s), m.stabilising, m.gain_error, m.fss_entries,
-                       m.tracking_rmse, m.wall_seconds, m.interventions, base.name});
-    }
+    table.insert(table.end(), row.stages.begin(), row.stages.end());
   }
   io::write_summary_csv(table, summary.string());
   // Stabilising rate after the last stage, for the log.
