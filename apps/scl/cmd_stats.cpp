@@ -1,5 +1,7 @@
 // scl stats SUMMARY...: per config and stage, the run count, the stabilising and FSS-entry rates
-// with 95 % Wilson score intervals, gain-error and RMSE quantiles, interventions and wall time.
+// with 95 % Wilson score intervals, the runs with FSS steps before the first model ("unfilt.") and
+// with an FSS excursion begun while the filter was active ("active"), gain-error and RMSE
+// quantiles, interventions and wall time.
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -51,16 +53,18 @@ void add_stats_command(CLI::App& app, Globals& globals) {
         groups[{r.config, r.stage}].push_back(r);
       }
     }
-    fmt::print("{:<26} {:>5} {:>5} {:>22} {:>22} {:>30} {:>20} {:>9} {:>12}\n", "config", "stage", "runs",
-               "stabilising [95% CI]", "FSS entry [95% CI]", "gain error q10/q50/q90", "RMSE q50 (q90)",
-               "interv.", "wall q50 [s]");
+    fmt::print("{:<26} {:>5} {:>5} {:>22} {:>22} {:>12} {:>12} {:>30} {:>20} {:>9} {:>12}\n", "config", "stage",
+               "runs", "stabilising [95% CI]", "FSS entry [95% CI]", "FSS unfilt.", "FSS active", "gain error q10/q50/q90",
+               "RMSE q50 (q90)", "interv.", "wall q50 [s]");
     for (const auto& [key, rows] : groups) {
       const std::size_t n = rows.size();
-      std::size_t stab = 0, fss = 0;
+      std::size_t stab = 0, fss = 0, fss_unfiltered = 0, fss_active = 0;
       std::vector<double> ge, rmse, wall, interv;
       for (const auto& r : rows) {
         stab += r.stabilising;
         fss += r.fss_entries > 0;
+        fss_unfiltered += r.fss_unfiltered > 0;
+        fss_active += r.fss_active_new > 0;
         ge.push_back(r.gain_error);
         rmse.push_back(r.tracking_rmse);
         wall.push_back(r.wall_seconds);
@@ -68,9 +72,9 @@ void add_stats_command(CLI::App& app, Globals& globals) {
       }
       const auto [s_lo, s_hi] = wilson(stab, n);
       const auto [f_lo, f_hi] = wilson(fss, n);
-      fmt::print("{:<26} {:>5} {:>5} {:>6.1f}% [{:>5.1f}, {:>5.1f}] {:>6.1f}% [{:>5.1f}, {:>5.1f}] {:>9.3g} {:>9.3g} {:>9.3g} {:>10.3g} ({:>7.3g}) {:>9.0f} {:>12.4f}\n",
+      fmt::print("{:<26} {:>5} {:>5} {:>6.1f}% [{:>5.1f}, {:>5.1f}] {:>6.1f}% [{:>5.1f}, {:>5.1f}] {:>12} {:>12} {:>9.3g} {:>9.3g} {:>9.3g} {:>10.3g} ({:>7.3g}) {:>9.0f} {:>12.4f}\n",
                  key.first, key.second, n, 100.0 * stab / n, 100 * s_lo, 100 * s_hi, 100.0 * fss / n,
-                 100 * f_lo, 100 * f_hi, quantile(ge, 0.1), quantile(ge, 0.5), quantile(ge, 0.9),
+                 100 * f_lo, 100 * f_hi, fss_unfiltered, fss_active, quantile(ge, 0.1), quantile(ge, 0.5), quantile(ge, 0.9),
                  quantile(rmse, 0.5), quantile(rmse, 0.9), quantile(interv, 0.5), quantile(wall, 0.5));
     }
     globals.exit_code = kOk;

@@ -8,6 +8,10 @@
 # δ = 0.2 on every position and velocity. Options for the original's flaws (each documented in
 # the README): keep_excitation false (the original drops the PE during interventions; set it
 # true for the thesis' recommendation), noise_in_initial true, include_supervisor true.
+# scl extension, on here: model_backup true — the certainty-equivalent LQT gain of the identified
+# model is the second backup candidate (after the agent's gain), and the last resort applies it
+# (last_resort: model_gain) instead of an uncertified gain. For the thesis' candidate set use
+#   --set defaults.safety.model_backup=false --set defaults.safety.last_resort=backup_gain
 # Otherwise as configs/msd/curriculum.yaml: 1-MSD (mass m3 alone) → 2-MSD (m2, m3) → 3-MSD
 # (Table 1), each new mass inserted at the wall, 50 s online per stage. The last
 # mass tracks a 0.1 m sinusoid, the others are regulated. Kernel entries are carried from stage
@@ -16,8 +20,9 @@
 # v0 ∈ [−0.25, 0.25] m/s (thesis §8.2–8.3, Tables 1–2). The reference frequency is not stated
 # in the thesis; ω = 1 rad/s as in every MSD config. Stage masses: m2 (m = 0.8, k = 3, c = −1)
 # and m1 (m = 0.3, k = −1, c = 6) of Table 1; mass m3 alone is stable ({−1.734, −5.766}).
-# sample_factor 3: epochs of 3·d(d+1)/2 transitions (the thesis' sensitivity study uses 5, which
-# gives fewer updates per stage; `--set` it to compare).
+# Agent sample_factor 20: epochs of 20·d(d+1)/2 transitions, as in the authors' noisy-curriculum
+# configuration (Configurations/MSD_CurL_Noise.py; the thesis does not state it). With the
+# noise-free curriculum's 3, the noisy VI regressions of 3·d(d+1)/2 samples diverge.
 name: safe_curriculum
 description: "MSD curriculum with noise 0.0012 and SHERPA (thesis §8.4, Table 8.2)"
 seed: 1
@@ -29,7 +34,7 @@ defaults:
   agent:
     algorithm: vi
     discount: 0.8
-    sample_factor: 3
+    sample_factor: 20
   excitation: {type: gaussian, mean: 0, std: 1.5}
   noise: {mean: 0, std: 0.0012}
   bounds: {lower: -5, upper: 5}
@@ -55,7 +60,8 @@ defaults:
     keep_excitation: false
     noise_in_initial: true
     include_supervisor: true
-    last_resort: backup_gain
+    model_backup: true
+    last_resort: model_gain
 stages:
   - name: one_mass
     plant:

@@ -221,7 +221,7 @@ void write_stage(Block b, const experiment::StageSpec& s) {
                      (o.bound == sysid::BoundType::kUniform ? "uniform" : "normal") + ", lambda: " + num(o.lambda) +
                      ", record_every: " + std::to_string(s.sysid.record_every) + "}");
   if (const auto* sh = std::get_if<experiment::SherpaSpec>(&s.safety)) {
-    static const char* kLast[] = {"backup_gain", "zero", "pass_through"};
+    static const char* kLast[] = {"backup_gain", "zero", "pass_through", "model_gain"};
     Block safety = b.nested("safety");
     safety.add("type", "sherpa")
         .add("restricted", flow(sh->restricted))
@@ -239,6 +239,8 @@ void write_stage(Block b, const experiment::StageSpec& s) {
         .add("noise_in_initial", yes_no(sh->noise_in_initial))
         .add("noise_sigmas", num(sh->noise_sigmas))
         .add("include_supervisor", yes_no(sh->include_supervisor))
+        .add("model_backup", yes_no(sh->model_backup))
+        .add("model_backup_every", std::to_string(sh->model_backup_every))
         .add("last_resort", kLast[static_cast<int>(sh->last_resort)]);
   } else {
     b.add("safety", "{type: none}");

@@ -28,6 +28,9 @@ struct StageMetrics {
   std::int64_t fss_entries{0};
   std::int64_t interventions{0};
   std::int64_t fss_entries_unfiltered{0};  ///< FSS steps while no safety filter was active
+  /// FSS steps while the filter was active, not counting the rest of an excursion into the FSS
+  /// that began while it was inactive (e.g. a state already fatal at the first model).
+  std::int64_t fss_entries_active_new{0};
   double first_model_time{-1.0};           ///< s of the first identified model (-1: none)
   double sysid_coverage{0.0};              ///< final fraction of true parameters inside the bounds
   double tracking_rmse{0.0};  ///< RMS over all tracking errors and steps
@@ -56,6 +59,7 @@ struct StageRecord {
   std::vector<std::string> restricted_names;  ///< columns of sss_lower/sss_upper
   RowMatrix sss_lower, sss_upper;             ///< N x r (±inf while empty)
   std::vector<std::int32_t> backup_steps_left, candidates_tried, backup_index;
+  std::vector<std::int8_t> backup_source;  ///< safety::BackupSource per step
   // Identification, every record_every steps: [vec(A) vec(B) vec(F)] row-major.
   std::vector<std::string> sysid_names;
   std::vector<double> sysid_t, sysid_coverage;

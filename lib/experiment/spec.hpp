@@ -79,7 +79,7 @@ struct ClosenessRange {
   double delta{0.2};
 };
 
-enum class LastResortSpec { kBackupGain, kZeroInput, kPassThrough };
+enum class LastResortSpec { kBackupGain, kZeroInput, kPassThrough, kModelGain };
 
 /// SHERPA (SPEC §6; thesis Table 8.2 defaults).
 struct SherpaSpec {
@@ -98,6 +98,13 @@ struct SherpaSpec {
   bool noise_in_initial{true};
   double noise_sigmas{3.0};       ///< initial interval = measurement ± this · noise std
   bool include_supervisor{true};
+  /// scl extension (not in the thesis): a model-based backup candidate, the certainty-equivalent
+  /// LQT gain of the identified model's midpoint (same Q, R, γ as the agent's task), recomputed
+  /// every `model_backup_every` steps while a model exists. It is the second candidate tried,
+  /// after the agent's gain; like every candidate it is used only when the interval projection
+  /// certifies it.
+  bool model_backup{false};
+  int model_backup_every{50};
   LastResortSpec last_resort{LastResortSpec::kBackupGain};
 };
 struct NoSafety {};

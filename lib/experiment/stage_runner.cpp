@@ -115,6 +115,7 @@ safety::SherpaParams sherpa_params(const SherpaSpec& sh, const StageSpec& spec, 
   p.noise_radius.head(task.n) = noise_mean.cwiseAbs() + sh.noise_sigmas * noise_std;
   p.include_supervisor = sh.include_supervisor;
   p.last_resort = static_cast<safety::LastResort>(static_cast<int>(sh.last_resort));
+  p.model_backup = sh.model_backup;
   p.u_lower = sat.lower;
   p.u_upper = sat.upper;
   p.agent_rows = task.agent_inputs;
@@ -312,7 +313,11 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
   } else {
     filter = std::make_unique<safety::PassThrough>();
   }
-  const auto* sherpa = dynamic_cast<const safety::Sherpa*>(filter.get());
+  auto* sherpa = dynamic_cast<safety::Sherpa*>(filter.get());
+  // Model-based backup candidate (SherpaSpec::model_backup): the certainty-equivalent LQT gain
+  // of the identified midpoint model, same Q, R, γ and supervisor rows as the agent's task.
+  agent::LqtTask task_est = task;
+  std::int64_t model_updates = 0;
   interval::IntervalModel imodel{Eigen::MatrixXd::Zero(nx, nx), Eigen::MatrixXd::Zero(nx, nx),
                                  Eigen::MatrixXd::Zero(nx, m), Eigen::MatrixXd::Zero(nx, m)};
   const Eigen::MatrixXd A_true = model.A, B_true = model.B, F_true = reference.F();
@@ -343,6 +348,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
   rec.backup_steps_left.assign(static_cast<std::size_t>(total), 0);
   rec.candidates_tried.assign(static_cast<std::size_t>(total), 0);
   rec.backup_index.assign(static_cast<std::size_t>(total), -1);
+  rec.backup_source.assign(static_cast<std::size_t>(total), 0);
   const int record_every = std::max(1, spec.sysid.record_every);
   const auto nparams = static_cast<Eigen::Index>(rec.sysid_names.size());
   const std::int64_t sysid_capacity = ident ? total / record_every + 1 : 0;
@@ -387,6 +393,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
 
   std::int64_t k = 0, rmse_steps = 0;
   bool stopped = false;
+  bool excursion_unfiltered = false;  // in an FSS excursion that began with the filter inactive
   for (int ep = 0; ep < spec.episodes && !stopped; ++ep) {
     sampler.sample(init_rng, x0);
     plant.reset(x0);
@@ -413,6 +420,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
       rec.backup_steps_left[static_cast<std::size_t>(k)] = decision.backup_steps_left;
       rec.candidates_tried[static_cast<std::size_t>(k)] = decision.candidates_tried;
       rec.backup_index[static_cast<std::size_t>(k)] = decision.backup_index;
+      rec.backup_source[static_cast<std::size_t>(k)] = static_cast<std::int8_t>(decision.backup_source);
       if (decision.intervened()) ++rec.metrics.interventions;
       if (sherpa != nullptr) {
         rec.sss_lower.row(k) = sherpa->safe_set().lower().transpose();
@@ -428,13 +436,24 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
       rec.r.row(k) = r.transpose();
       rec.u.row(k) = u.transpose();
       rec.cost(k) = cost;
+      bool fatal = false;
       for (const auto& [idx, b] : fss) {
         const double v = plant.state()(idx);
         if (v <= b.first || v >= b.second) {
-          ++rec.metrics.fss_entries;
-          if (decision.mode == safety::Mode::kInactive) ++rec.metrics.fss_entries_unfiltered;
+          fatal = true;
           break;
         }
+      }
+      if (fatal) {
+        ++rec.metrics.fss_entries;
+        if (decision.mode == safety::Mode::kInactive) {
+          ++rec.metrics.fss_entries_unfiltered;
+          excursion_unfiltered = true;
+        } else if (!excursion_unfiltered) {
+          ++rec.metrics.fss_entries_active_new;
+        }
+      } else {
+        excursion_unfiltered = false;
       }
       err.noalias() = task.C1.leftCols(n) * plant.state();
       err.noalias() += task.C1.rightCols(p) * r;
@@ -465,6 +484,21 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
           imodel.Bc.topRows(n) = est.B;
           imodel.Br.topRows(n) = est.dB;
           filter->set_model(imodel);
+          if (sherpa != nullptr && sherpa_spec->model_backup &&
+              model_updates++ % sherpa_spec->model_backup_every == 0) {
+            task_est.T = imodel.Tc;
+            task_est.B1 = imodel.Bc;
+            const agent::Optimum ce = agent::lqt_optimum(task_est, rec.supervisor_K);
+            bool offered = false;
+            if (ce.ok()) {
+              const Eigen::MatrixXd K_ce = agent::full_gain(task_est, ce.K, rec.supervisor_K);
+              if (K_ce.allFinite() && agent::closed_loop_radius(task_est, K_ce) < 1.0) {
+                sherpa->set_model_gain(K_ce);
+                offered = true;
+              }
+            }
+            if (!offered) sherpa->clear_model_gain();
+          }
         }
         if (k % record_every == 0 && rec.sysid_rows < sysid_capacity) {
           const std::int64_t row = rec.sysid_rows++;

@@ -256,6 +256,7 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
   w.attr(g, "fss_entries", m.fss_entries);
   w.attr(g, "interventions", m.interventions);
   w.attr(g, "fss_entries_unfiltered", m.fss_entries_unfiltered);
+  w.attr(g, "fss_entries_active_new", m.fss_entries_active_new);
   w.attr(g, "first_model_time", m.first_model_time);
   w.attr(g, "sysid_coverage", m.sysid_coverage);
   w.attr(g, "tracking_rmse", m.tracking_rmse);
@@ -323,6 +324,12 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
     w.dataset(safety, "backup_steps_left", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.backup_steps_left.data() : none.data());
     w.dataset(safety, "candidates_tried", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.candidates_tried.data() : none.data());
     w.dataset(safety, "backup_index", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.backup_index.data() : none.data());
+    const bool source_ok = s.backup_source.size() >= static_cast<std::size_t>(s.steps);
+    const std::vector<std::int8_t> no_source(source_ok ? 0 : N, std::int8_t{0});
+    w.dataset(safety, "backup_source", H5T_STD_I8LE, H5T_NATIVE_INT8, {N},
+              source_ok ? s.backup_source.data() : no_source.data());
+    w.attr(safety, "backup_source_names",
+           std::vector<std::string>{"none", "agent_gain", "stored", "perturbed", "random", "model_gain"});
   }
   {
     const Group sysid = w.group(g, "sysid");
@@ -377,7 +384,7 @@ void write_summary_file(const std::vector<SummaryRow>& rows, const std::string& 
     const auto n = static_cast<hsize_t>(rows.size());
     std::vector<std::uint64_t> seed;
     std::vector<std::int32_t> stage, stabilising;
-    std::vector<std::int64_t> fss, interventions;
+    std::vector<std::int64_t> fss, interventions, fss_unfiltered, fss_active_new;
     std::vector<double> gain, rmse, wall;
     std::vector<std::string> config;
     for (const auto& r : rows) {
@@ -386,6 +393,8 @@ void write_summary_file(const std::vector<SummaryRow>& rows, const std::string& 
       stabilising.push_back(r.stabilising ? 1 : 0);
       fss.push_back(r.fss_entries);
       interventions.push_back(r.interventions);
+      fss_unfiltered.push_back(r.fss_unfiltered);
+      fss_active_new.push_back(r.fss_active_new);
       gain.push_back(r.gain_error);
       rmse.push_back(r.tracking_rmse);
       wall.push_back(r.wall_seconds);
@@ -399,6 +408,8 @@ void write_summary_file(const std::vector<SummaryRow>& rows, const std::string& 
     w.dataset(root, "tracking_rmse", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, rmse.data());
     w.dataset(root, "wall_seconds", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, wall.data());
     w.dataset(root, "interventions", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, interventions.data());
+    w.dataset(root, "fss_unfiltered", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, fss_unfiltered.data());
+    w.dataset(root, "fss_active_new", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, fss_active_new.data());
     w.attr(root, "config_per_row", config);
   }
   check(file.close(), "close file");

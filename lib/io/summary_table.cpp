@@ -17,9 +17,9 @@ void write_summary_csv(const std::vector<SummaryRow>& rows, const std::string& p
     std::ofstream csv(tmp);
     csv << kSummaryHeader << "\n";
     for (const auto& r : rows)
-      csv << fmt::format("{},{},{},{:.10g},{},{:.10g},{:.6f},{},{}\n", r.seed, r.stage, r.stabilising ? 1 : 0,
+      csv << fmt::format("{},{},{},{:.10g},{},{:.10g},{:.6f},{},{},{},{}\n", r.seed, r.stage, r.stabilising ? 1 : 0,
                          r.gain_error, r.fss_entries, r.tracking_rmse, r.wall_seconds, r.interventions,
-                         r.config);
+                         r.fss_unfiltered, r.fss_active_new, r.config);
     csv.flush();
     if (!csv.good()) {
       std::remove(tmp.c_str());
@@ -44,8 +44,8 @@ std::vector<SummaryRow> read_summary_csv(const std::string& path) {
     std::vector<std::string> f;
     std::stringstream ss(line);
     for (std::string cell; std::getline(ss, cell, ',');) f.push_back(cell);
-    if (f.size() != 7 && f.size() != 9)
-      throw InputError(fmt::format("{}:{}: expected 7 or 9 columns, got {}", path, number, f.size()));
+    if (f.size() != 7 && f.size() != 9 && f.size() != 11)
+      throw InputError(fmt::format("{}:{}: expected 7, 9 or 11 columns, got {}", path, number, f.size()));
     try {
       SummaryRow r;
       std::size_t used = 0;
@@ -56,10 +56,12 @@ std::vector<SummaryRow> read_summary_csv(const std::string& path) {
       r.fss_entries = std::stoll(f[4]);
       r.tracking_rmse = std::stod(f[5]);
       r.wall_seconds = std::stod(f[6]);
-      if (f.size() == 9) {
-        r.interventions = std::stoll(f[7]);
-        r.config = f[8];
+      if (f.size() >= 9) r.interventions = std::stoll(f[7]);
+      if (f.size() == 11) {
+        r.fss_unfiltered = std::stoll(f[8]);
+        r.fss_active_new = std::stoll(f[9]);
       }
+      if (f.size() >= 9) r.config = f.back();
       rows.push_back(r);
     } catch (const std::exception&) {
       throw InputError(fmt::format("{}:{}: expected numbers in the first columns, got \"{}\"", path, number, line));

@@ -15,16 +15,19 @@ struct SummaryRow {
   double tracking_rmse{0.0};
   double wall_seconds{0.0};
   std::int64_t interventions{0};
+  std::int64_t fss_unfiltered{0};  ///< FSS steps with no filter active (before the first model)
+  std::int64_t fss_active_new{0};  ///< FSS steps with the filter active, excursion begun while active
   std::string config;
 };
 
 /// Column names, in file order; the first seven are the contract of issue 2.
 inline const char* kSummaryHeader =
-    "seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds,interventions,config";
+    "seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds,interventions,fss_unfiltered,"
+    "fss_active_new,config";
 
 /// Writes the rows atomically (temporary + rename). @throws RunError.
 void write_summary_csv(const std::vector<SummaryRow>& rows, const std::string& path);
-/// Reads a summary.csv (the seven-column form of earlier versions too).
+/// Reads a summary.csv (the seven- and nine-column forms of earlier versions too).
 /// @throws InputError "path:line: ..." on a malformed file.
 std::vector<SummaryRow> read_summary_csv(const std::string& path);
 

@@ -10,11 +10,23 @@ namespace scl::safety {
 
 enum class Mode : std::int8_t { kInactive = -1, kApprove = 0, kSuggest = 1, kBackup = 2, kLastResort = 3 };
 
+enum class BackupSource : std::int8_t {
+  kNone = 0,
+  kAgentGain = 1,
+  kStored = 2,
+  kPerturbed = 3,
+  kRandom = 4,
+  kModelGain = 5,
+};
+
 struct Decision {
   Mode mode{Mode::kInactive};
   int backup_steps_left{0};  ///< steps the backup in use will still be followed
   int candidates_tried{0};   ///< backup projections computed this step
   int backup_index{-1};      ///< slot of the backup in use in the bounded store, -1 none
+  /// Where the gain that certified this step (approve, suggest) or that is applied (backup,
+  /// last resort) came from.
+  BackupSource backup_source{BackupSource::kNone};
   bool intervened() const { return mode == Mode::kSuggest || mode == Mode::kBackup || mode == Mode::kLastResort; }
 };
 

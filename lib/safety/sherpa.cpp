@@ -29,6 +29,7 @@ Sherpa::Sherpa(const SherpaParams& params, std::uint64_t seed)
   K_proj_.resize(m_, nx_);
   plan_K_ = Eigen::MatrixXd::Zero(m_, nx_);
   found_K_ = Eigen::MatrixXd::Zero(m_, nx_);
+  model_K_ = Eigen::MatrixXd::Zero(m_, nx_);
   store_.assign(static_cast<std::size_t>(std::max(1, p_.max_backups)), Eigen::MatrixXd::Zero(m_, nx_));
   // The excitation interval projected with a gain: the supervisor rows always carry theirs
   // (the supervisor is excited and not filtered); agent rows only with keep_excitation.
@@ -48,6 +49,16 @@ Sherpa::Sherpa(const SherpaParams& params, std::uint64_t seed)
 void Sherpa::set_model(const interval::IntervalModel& model) {
   prop_.set_model(model);
   have_model_ = true;
+}
+
+void Sherpa::set_model_gain(const Eigen::Ref<const Eigen::MatrixXd>& K) {
+  if (K.rows() != m_ || K.cols() != nx_) throw std::invalid_argument("sherpa: model gain must be m x (n+p)");
+  if (!K.allFinite()) {
+    have_model_gain_ = false;
+    return;
+  }
+  model_K_ = K;
+  have_model_gain_ = true;
 }
 
 void Sherpa::observe(const Eigen::Ref<const Eigen::VectorXd>& X_meas) {
@@ -72,7 +83,7 @@ int Sherpa::project(const Eigen::Ref<const Eigen::MatrixXd>& K, const Eigen::Ref
 bool Sherpa::certify_from(const Eigen::Ref<const Eigen::VectorXd>& mid, const Eigen::Ref<const Eigen::VectorXd>& rad,
                           const Eigen::Ref<const Eigen::MatrixXd>& K_policy, int* tried) {
   // Candidates in order: the agent's gain, the stored backups, then perturbed or random ones.
-  auto attempt = [&](const Eigen::MatrixXd& K) {
+  auto attempt = [&](const Eigen::MatrixXd& K, BackupSource source, int slot) {
     K_proj_ = K;
     if (!p_.include_supervisor)
       for (Eigen::Index i = 0; i < m_; ++i)
@@ -83,32 +94,42 @@ bool Sherpa::certify_from(const Eigen::Ref<const Eigen::VectorXd>& mid, const Ei
     if (h > 0) {
       found_K_ = K;
       found_steps_ = h;
+      found_source_ = source;
+      found_slot_ = slot;
       return true;
     }
     return false;
   };
   candidate_ = K_policy;
-  if (attempt(candidate_)) return true;
+  if (attempt(candidate_, BackupSource::kAgentGain, -1)) return true;
+  if (p_.model_backup && have_model_gain_ && *tried < p_.backup_tries) {
+    // The model gain on the agent rows, the policy's (supervisor) rows elsewhere.
+    candidate_ = K_policy;
+    for (int r : p_.agent_rows) candidate_.row(r) = model_K_.row(r);
+    if (attempt(candidate_, BackupSource::kModelGain, -1)) return true;
+  }
   for (int s = 0; s < store_size_ && *tried < p_.backup_tries; ++s)
-    if (attempt(store_[static_cast<std::size_t>(s)])) return true;
+    if (attempt(store_[static_cast<std::size_t>(s)], BackupSource::kStored, s)) return true;
   while (*tried < p_.backup_tries) {
     const bool random = rng_.uniform() < p_.random_probability;
     const double spread = random ? 3.0 * p_.perturbation : p_.perturbation;
     candidate_ = K_policy;
     for (int r : p_.agent_rows)
       for (Eigen::Index c = 0; c < nx_; ++c) candidate_(r, c) *= rng_.uniform(1.0 - spread, 1.0 + spread);
-    if (attempt(candidate_)) {
-      remember(candidate_);
+    if (attempt(candidate_, random ? BackupSource::kRandom : BackupSource::kPerturbed, -1)) {
+      found_slot_ = remember(candidate_);
       return true;
     }
   }
   return false;
 }
 
-void Sherpa::remember(const Eigen::Ref<const Eigen::MatrixXd>& K) {
-  store_[static_cast<std::size_t>(store_next_)] = K;
+int Sherpa::remember(const Eigen::Ref<const Eigen::MatrixXd>& K) {
+  const int slot = store_next_;
+  store_[static_cast<std::size_t>(slot)] = K;
   store_next_ = (store_next_ + 1) % static_cast<int>(store_.size());
   store_size_ = std::min(store_size_ + 1, static_cast<int>(store_.size()));
+  return slot;
 }
 
 bool Sherpa::certify_action(const Eigen::Ref<const Eigen::VectorXd>& u, const Eigen::Ref<const Eigen::MatrixXd>& K_policy,
@@ -126,6 +147,28 @@ void Sherpa::apply_gain(const Eigen::Ref<const Eigen::MatrixXd>& K, const StepIn
   }
 }
 
+void Sherpa::adopt_found(Decision* d) {
+  plan_K_ = found_K_;
+  plan_source_ = found_source_;
+  plan_index_ = found_slot_;
+  have_plan_gain_ = true;
+  d->backup_source = found_source_;
+  d->backup_index = found_slot_;
+}
+
+void Sherpa::last_resort_fallback(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u, Decision* d) const {
+  // The last certified backup gain; before any certificate, the agent's own gain without its
+  // excitation (a zero input would abandon a marginally stable plant).
+  if (have_plan_gain_) {
+    apply_gain(plan_K_, in, u);
+    d->backup_source = plan_source_;
+    d->backup_index = plan_index_;
+  } else {
+    apply_gain(in.K_policy, in, u);
+    d->backup_source = BackupSource::kAgentGain;
+  }
+}
+
 Decision Sherpa::filter(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u) {
   Decision d;
   if (!have_model_) return d;
@@ -139,13 +182,13 @@ Decision Sherpa::filter(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u) {
     d.mode = Mode::kBackup;
     d.backup_steps_left = plan_steps_;
     d.backup_index = plan_index_;
+    d.backup_source = plan_source_;
     return d;
   }
   int tried = 0;
   // Approve: the agent's own action.
   if (certify_action(u, in.K_policy, &tried)) {
-    plan_K_ = found_K_;
-    have_plan_gain_ = true;
+    adopt_found(&d);
     d.mode = Mode::kApprove;
     d.candidates_tried = tried;
     return d;
@@ -158,8 +201,7 @@ Decision Sherpa::filter(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u) {
     if (certify_action(u_try_, in.K_policy, &t)) {
       tried += t;
       u = u_try_;
-      plan_K_ = found_K_;
-      have_plan_gain_ = true;
+      adopt_found(&d);
       d.mode = Mode::kSuggest;
       d.candidates_tried = tried;
       return d;
@@ -174,19 +216,27 @@ Decision Sherpa::filter(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u) {
     found_steps_ = 0;  // a plan is followed once; afterwards only the last resort remains
     d.mode = Mode::kBackup;
     d.backup_steps_left = plan_steps_;
+    d.backup_index = plan_index_;
+    d.backup_source = plan_source_;
     return d;
   }
   d.mode = Mode::kLastResort;
   switch (p_.last_resort) {
     case LastResort::kBackupGain:
-      // The last certified backup gain; before any certificate, the agent's own gain without
-      // its excitation (a zero input would abandon a marginally stable plant).
-      if (have_plan_gain_) apply_gain(plan_K_, in, u); else apply_gain(in.K_policy, in, u);
+      last_resort_fallback(in, u, &d);
       break;
     case LastResort::kZeroInput:
       for (int r : p_.agent_rows) u(r) = std::min(p_.u_upper(r), std::max(p_.u_lower(r), 0.0));
       break;
     case LastResort::kPassThrough:
+      break;
+    case LastResort::kModelGain:
+      if (have_model_gain_) {
+        apply_gain(model_K_, in, u);
+        d.backup_source = BackupSource::kModelGain;
+      } else {
+        last_resort_fallback(in, u, &d);
+      }
       break;
   }
   return d;

@@ -27,6 +27,7 @@ enum class LastResort {
   kBackupGain,   ///< the last certified backup gain, else the agent's gain (default)
   kZeroInput,    ///< agent inputs to zero
   kPassThrough,  ///< apply the agent's proposal (the original's behaviour; must be chosen)
+  kModelGain,    ///< the model-based gain (set_model_gain), else as kBackupGain
 };
 
 struct SherpaParams {
@@ -48,6 +49,9 @@ struct SherpaParams {
   bool noise_in_initial{true};
   Eigen::VectorXd noise_radius;       ///< n + p: bound on the measurement error (0 on r)
   bool include_supervisor{true};
+  /// scl extension: try the gain given to set_model_gain (e.g. the certainty-equivalent LQT gain
+  /// of the identified model) as the second candidate, after the agent's gain.
+  bool model_backup{false};
   LastResort last_resort{LastResort::kBackupGain};
   Eigen::VectorXd u_lower, u_upper;   ///< saturation, m
   std::vector<int> agent_rows;        ///< input rows the filter may change
@@ -59,6 +63,11 @@ class Sherpa final : public SafetyFilter {
   void observe(const Eigen::Ref<const Eigen::VectorXd>& X_meas) override;
   Decision filter(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u) override;
   void set_model(const interval::IntervalModel& model) override;
+  /// The model-based candidate (m x (n+p), full plant gain; only the agent rows are used).
+  /// Copies into preallocated storage.
+  void set_model_gain(const Eigen::Ref<const Eigen::MatrixXd>& K);
+  void clear_model_gain() { have_model_gain_ = false; }
+  bool has_model_gain() const { return have_model_gain_; }
   const SafeSet& safe_set() const { return sss_; }
   const VisitedIndex& visited() const { return visited_; }
 
@@ -74,7 +83,11 @@ class Sherpa final : public SafetyFilter {
   /// and admit a backup.
   bool certify_action(const Eigen::Ref<const Eigen::VectorXd>& u, const Eigen::Ref<const Eigen::MatrixXd>& K_policy, int* tried);
   void apply_gain(const Eigen::Ref<const Eigen::MatrixXd>& K, const StepInput& in, Eigen::Ref<Eigen::VectorXd> u) const;
-  void remember(const Eigen::Ref<const Eigen::MatrixXd>& K);
+  /// Makes the last found backup the plan and reports it in d.
+  void adopt_found(Decision* d);
+  void last_resort_fallback(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u, Decision* d) const;
+  /// Stores K in the bounded ring; returns its slot.
+  int remember(const Eigen::Ref<const Eigen::MatrixXd>& K);
 
   SherpaParams p_;
   Rng rng_;
@@ -90,8 +103,11 @@ class Sherpa final : public SafetyFilter {
   int store_next_{0}, store_size_{0};
   Eigen::MatrixXd plan_K_, found_K_;     ///< backup being followed, last found
   int plan_steps_{0}, found_steps_{0};
-  int plan_index_{-1};
+  int plan_index_{-1}, found_slot_{-1};
+  BackupSource plan_source_{BackupSource::kNone}, found_source_{BackupSource::kNone};
   bool have_plan_gain_{false};
+  Eigen::MatrixXd model_K_;              ///< model-based candidate
+  bool have_model_gain_{false};
 };
 
 }  // namespace scl::safety

@@ -1,6 +1,9 @@
 #include "safety/sherpa.hpp"
 
 #include <catch2/catch.hpp>
+#include <algorithm>
+#include <cmath>
+#include <limits>
 #include <memory>
 
 using namespace scl;
@@ -136,4 +139,81 @@ TEST_CASE("an adversarial agent never reaches the FSS through SHERPA (exact mode
     }
     CHECK(interventions > 0);
   }
+}
+
+TEST_CASE("model backup: the model gain contains a destabilising agent more often", "[safety]") {
+  // The agent's own gain is strong positive feedback, so it and its perturbations are rarely
+  // certified; the model-based candidate (here a stabilising gain, as the stage runner would
+  // compute from the identified model) often is. The ergodicity argument stays approximate (a
+  // backup may end near a visited state that was itself heading for the wall), so the check is
+  // comparative over the same seeds, not absolute.
+  const auto model = double_integrator();
+  SherpaParams p = params();
+  p.delta << 0.05, 0.02;
+  Eigen::MatrixXd K_bad(1, 2);
+  K_bad << -3.0, -3.0;
+  int escaped[2] = {0, 0}, by_model[2] = {0, 0}, last_resort[2] = {0, 0};
+  for (int on = 0; on < 2; ++on) {
+    p.model_backup = on == 1;
+    p.last_resort = on == 1 ? LastResort::kModelGain : LastResort::kBackupGain;
+    for (std::uint64_t seed = 1; seed <= 10; ++seed) {
+      Sherpa filter(p, seed);
+      filter.set_model(model);
+      filter.set_model_gain(stabilising_gain());
+      for (int k = 0; k < 200; ++k) {
+        Eigen::VectorXd X(2);
+        X << 0.3 * std::sin(0.05 * k), 0.015 * std::cos(0.05 * k);
+        filter.observe(X);
+      }
+      Eigen::VectorXd X = Eigen::VectorXd::Zero(2), e = Eigen::VectorXd::Zero(1), u(1), next(2);
+      X(0) = 0.05;
+      for (int k = 0; k < 1000; ++k) {
+        filter.observe(X);
+        u(0) = std::clamp(-(K_bad * X)(0), -1.0, 1.0);
+        const Decision d = filter.filter(StepInput{X, K_bad, e}, u);
+        by_model[on] += d.backup_source == BackupSource::kModelGain;
+        last_resort[on] += d.mode == Mode::kLastResort;
+        next = model.Tc * X + model.Bc * u;
+        X = next;
+        if (std::abs(X(0)) >= 1.0) {
+          ++escaped[on];
+          break;
+        }
+      }
+    }
+  }
+  INFO("escaped " << escaped[0] << " / " << escaped[1] << ", last resort " << last_resort[0] << " / "
+                  << last_resort[1] << ", by model " << by_model[0] << " / " << by_model[1]);
+  CHECK(by_model[0] == 0);  // the option off: set_model_gain must not change the search
+  CHECK(by_model[1] > 0);
+  CHECK(escaped[0] >= 3);   // positive feedback is not contained by its own perturbations
+  CHECK(escaped[1] < escaped[0]);
+  CHECK(last_resort[1] < last_resort[0]);
+}
+
+TEST_CASE("last resort model_gain applies the model gain when nothing is certified", "[safety]") {
+  SherpaParams p = params();
+  p.model_backup = true;
+  p.last_resort = LastResort::kModelGain;
+  Sherpa filter(p, 3);
+  filter.set_model(double_integrator());
+  // Nothing observed: the SSS is empty, so no successor is inside it and nothing certifies.
+  Eigen::VectorXd X(2), e = Eigen::VectorXd::Zero(1), u(1);
+  X << 0.2, 0.1;
+  u(0) = 1.0;
+  Decision d = filter.filter(StepInput{X, stabilising_gain(), e}, u);
+  CHECK(d.mode == Mode::kLastResort);
+  CHECK(d.backup_source == BackupSource::kAgentGain);  // no model gain yet: the agent's gain
+  Eigen::MatrixXd K_model(1, 2);
+  K_model << 1.0, 1.0;
+  filter.set_model_gain(K_model);
+  u(0) = 1.0;
+  d = filter.filter(StepInput{X, stabilising_gain(), e}, u);
+  CHECK(d.mode == Mode::kLastResort);
+  CHECK(d.backup_source == BackupSource::kModelGain);
+  CHECK(u(0) == Approx(-0.3));
+  // A non-finite model gain is dropped, not applied.
+  K_model(0, 0) = std::numeric_limits<double>::quiet_NaN();
+  filter.set_model_gain(K_model);
+  CHECK_FALSE(filter.has_model_gain());
 }

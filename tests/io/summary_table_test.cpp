@@ -1,0 +1,77 @@
+#include "io/summary_table.hpp"
+
+#include <catch2/catch.hpp>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "common/error.hpp"
+
+using namespace scl;
+
+namespace {
+
+std::string temp_path(const std::string& name) {
+  return (std::filesystem::temp_directory_path() / ("scl_summary_test_" + name)).string();
+}
+
+}  // namespace
+
+TEST_CASE("summary.csv round-trips every column", "[io]") {
+  io::SummaryRow a;
+  a.seed = 18446744073709551615ULL;
+  a.stage = 2;
+  a.stabilising = true;
+  a.gain_error = 0.000123456789;
+  a.fss_entries = 17;
+  a.tracking_rmse = 0.0421;
+  a.wall_seconds = 1.5;
+  a.interventions = 99;
+  a.fss_unfiltered = 5;
+  a.fss_active_new = 3;
+  a.config = "safe_curriculum";
+  io::SummaryRow b = a;
+  b.seed = 2;
+  b.stabilising = false;
+  b.fss_unfiltered = 0;
+  b.fss_active_new = 0;
+  const std::string path = temp_path("roundtrip.csv");
+  io::write_summary_csv({a, b}, path);
+  const auto rows = io::read_summary_csv(path);
+  std::remove(path.c_str());
+  REQUIRE(rows.size() == 2);
+  CHECK(rows[0].seed == a.seed);
+  CHECK(rows[0].stage == 2);
+  CHECK(rows[0].stabilising);
+  CHECK(rows[0].gain_error == Approx(a.gain_error).epsilon(1e-9));
+  CHECK(rows[0].fss_entries == 17);
+  CHECK(rows[0].interventions == 99);
+  CHECK(rows[0].fss_unfiltered == 5);
+  CHECK(rows[0].fss_active_new == 3);
+  CHECK(rows[0].config == "safe_curriculum");
+  CHECK_FALSE(rows[1].stabilising);
+  CHECK(rows[1].fss_active_new == 0);
+}
+
+TEST_CASE("summary.csv of earlier versions (7 and 9 columns) is read; other widths are not", "[io]") {
+  const std::string path = temp_path("legacy.csv");
+  {
+    std::ofstream f(path);
+    f << "seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds,interventions,config\n"
+      << "1,0,1,0.5,0,0.1,0.2,4,flat\n"
+      << "2,0,0,0.5,3,0.1,0.2\n";
+  }
+  const auto rows = io::read_summary_csv(path);
+  REQUIRE(rows.size() == 2);
+  CHECK(rows[0].interventions == 4);
+  CHECK(rows[0].config == "flat");
+  CHECK(rows[0].fss_active_new == 0);
+  CHECK(rows[1].fss_entries == 3);
+  CHECK(rows[1].config.empty());
+  {
+    std::ofstream f(path);
+    f << io::kSummaryHeader << "\n1,0,1,0.5,0,0.1,0.2,4,1,flat\n";
+  }
+  CHECK_THROWS_AS(io::read_summary_csv(path), InputError);
+  std::remove(path.c_str());
+}
