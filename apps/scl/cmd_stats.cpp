@@ -1,6 +1,6 @@
 // scl stats SUMMARY...: per config and stage, the run count, the stabilising and FSS-entry rates
 // with 95 % Wilson score intervals, the runs with FSS steps before the first model ("unfilt.") and
-// with an FSS excursion begun while the filter was active ("active"), gain-error and RMSE
+// with FSS steps after the filter's first certificate ("certified"), gain-error and RMSE
 // quantiles, interventions and wall time.
 #include <fmt/format.h>
 
@@ -54,7 +54,7 @@ void add_stats_command(CLI::App& app, Globals& globals) {
       }
     }
     fmt::print("{:<26} {:>5} {:>5} {:>22} {:>22} {:>12} {:>12} {:>30} {:>20} {:>9} {:>12}\n", "config", "stage",
-               "runs", "stabilising [95% CI]", "FSS entry [95% CI]", "FSS unfilt.", "FSS active", "gain error q10/q50/q90",
+               "runs", "stabilising [95% CI]", "FSS entry [95% CI]", "FSS unfilt.", "FSS certif.", "gain error q10/q50/q90",
                "RMSE q50 (q90)", "interv.", "wall q50 [s]");
     for (const auto& [key, rows] : groups) {
       const std::size_t n = rows.size();
@@ -64,7 +64,7 @@ void add_stats_command(CLI::App& app, Globals& globals) {
         stab += r.stabilising;
         fss += r.fss_entries > 0;
         fss_unfiltered += r.fss_unfiltered > 0;
-        fss_active += r.fss_active_new > 0;
+        fss_active += r.fss_certified > 0;
         ge.push_back(r.gain_error);
         rmse.push_back(r.tracking_rmse);
         wall.push_back(r.wall_seconds);

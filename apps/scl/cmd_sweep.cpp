@@ -157,7 +157,7 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
               row.stages.push_back({row.seed, static_cast<int>(s), st.stabilising, st.gain_error,
                                     st.fss_entries, st.tracking_rmse, st.wall_seconds,
                                     st.interventions, st.fss_entries_unfiltered,
-                                    st.fss_entries_active_new, base.name});
+                                    st.fss_entries_certified, base.name});
             }
             row.ok = true;
             ++resumed;
@@ -181,7 +181,7 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
           const auto& m = record.stages[s].metrics;
           row.stages.push_back({row.seed, static_cast<int>(s), m.stabilising, m.gain_error,
                                 m.fss_entries, m.tracking_rmse, m.wall_seconds, m.interventions,
-                                m.fss_entries_unfiltered, m.fss_entries_active_new, base.name});
+                                m.fss_entries_unfiltered, m.fss_entries_certified, base.name});
         }
         row.ok = true;
       } catch (const std::exception& e) {

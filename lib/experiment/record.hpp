@@ -28,9 +28,10 @@ struct StageMetrics {
   std::int64_t fss_entries{0};
   std::int64_t interventions{0};
   std::int64_t fss_entries_unfiltered{0};  ///< FSS steps while no safety filter was active
-  /// FSS steps while the filter was active, not counting the rest of an excursion into the FSS
-  /// that began while it was inactive (e.g. a state already fatal at the first model).
-  std::int64_t fss_entries_active_new{0};
+  /// FSS steps after the filter's first certificate (approve or suggest) in the stage: the
+  /// steps its guarantee is meant to cover. Active steps before any certificate (e.g. a state
+  /// already fatal, or unrecoverable, when the first model arrives) are not counted here.
+  std::int64_t fss_entries_certified{0};
   double first_model_time{-1.0};           ///< s of the first identified model (-1: none)
   double sysid_coverage{0.0};              ///< final fraction of true parameters inside the bounds
   double tracking_rmse{0.0};  ///< RMS over all tracking errors and steps

@@ -393,7 +393,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
 
   std::int64_t k = 0, rmse_steps = 0;
   bool stopped = false;
-  bool excursion_unfiltered = false;  // in an FSS excursion that began with the filter inactive
+  bool certified = false;  // the filter has certified an action in this stage
   for (int ep = 0; ep < spec.episodes && !stopped; ++ep) {
     sampler.sample(init_rng, x0);
     plant.reset(x0);
@@ -444,16 +444,11 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
           break;
         }
       }
+      certified = certified || decision.mode == safety::Mode::kApprove || decision.mode == safety::Mode::kSuggest;
       if (fatal) {
         ++rec.metrics.fss_entries;
-        if (decision.mode == safety::Mode::kInactive) {
-          ++rec.metrics.fss_entries_unfiltered;
-          excursion_unfiltered = true;
-        } else if (!excursion_unfiltered) {
-          ++rec.metrics.fss_entries_active_new;
-        }
-      } else {
-        excursion_unfiltered = false;
+        if (decision.mode == safety::Mode::kInactive) ++rec.metrics.fss_entries_unfiltered;
+        if (certified) ++rec.metrics.fss_entries_certified;
       }
       err.noalias() = task.C1.leftCols(n) * plant.state();
       err.noalias() += task.C1.rightCols(p) * r;

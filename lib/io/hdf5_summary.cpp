@@ -115,8 +115,8 @@ RunSummary read_file(const std::string& file_path) {
     s.interventions = read_integer(g.get(), where, "interventions");
     if (H5Aexists(g.get(), "fss_entries_unfiltered") > 0)
       s.fss_entries_unfiltered = read_integer(g.get(), where, "fss_entries_unfiltered");
-    if (H5Aexists(g.get(), "fss_entries_active_new") > 0)
-      s.fss_entries_active_new = read_integer(g.get(), where, "fss_entries_active_new");
+    if (H5Aexists(g.get(), "fss_entries_certified") > 0)
+      s.fss_entries_certified = read_integer(g.get(), where, "fss_entries_certified");
     s.tracking_rmse = read_double(g.get(), where, "tracking_rmse");
     s.wall_seconds = read_double(g.get(), where, "wall_seconds");
     summary.stages.push_back(std::move(s));

@@ -256,7 +256,7 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
   w.attr(g, "fss_entries", m.fss_entries);
   w.attr(g, "interventions", m.interventions);
   w.attr(g, "fss_entries_unfiltered", m.fss_entries_unfiltered);
-  w.attr(g, "fss_entries_active_new", m.fss_entries_active_new);
+  w.attr(g, "fss_entries_certified", m.fss_entries_certified);
   w.attr(g, "first_model_time", m.first_model_time);
   w.attr(g, "sysid_coverage", m.sysid_coverage);
   w.attr(g, "tracking_rmse", m.tracking_rmse);
@@ -384,7 +384,7 @@ void write_summary_file(const std::vector<SummaryRow>& rows, const std::string& 
     const auto n = static_cast<hsize_t>(rows.size());
     std::vector<std::uint64_t> seed;
     std::vector<std::int32_t> stage, stabilising;
-    std::vector<std::int64_t> fss, interventions, fss_unfiltered, fss_active_new;
+    std::vector<std::int64_t> fss, interventions, fss_unfiltered, fss_certified;
     std::vector<double> gain, rmse, wall;
     std::vector<std::string> config;
     for (const auto& r : rows) {
@@ -394,7 +394,7 @@ void write_summary_file(const std::vector<SummaryRow>& rows, const std::string& 
       fss.push_back(r.fss_entries);
       interventions.push_back(r.interventions);
       fss_unfiltered.push_back(r.fss_unfiltered);
-      fss_active_new.push_back(r.fss_active_new);
+      fss_certified.push_back(r.fss_certified);
       gain.push_back(r.gain_error);
       rmse.push_back(r.tracking_rmse);
       wall.push_back(r.wall_seconds);
@@ -409,7 +409,7 @@ void write_summary_file(const std::vector<SummaryRow>& rows, const std::string& 
     w.dataset(root, "wall_seconds", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, wall.data());
     w.dataset(root, "interventions", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, interventions.data());
     w.dataset(root, "fss_unfiltered", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, fss_unfiltered.data());
-    w.dataset(root, "fss_active_new", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, fss_active_new.data());
+    w.dataset(root, "fss_certified", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, fss_certified.data());
     w.attr(root, "config_per_row", config);
   }
   check(file.close(), "close file");

@@ -50,7 +50,7 @@ struct StageSummary {
   long long fss_entries{0};
   long long interventions{0};
   long long fss_entries_unfiltered{0};  ///< 0 in files written before these attributes
-  long long fss_entries_active_new{0};
+  long long fss_entries_certified{0};
   double tracking_rmse{0.0};
   double wall_seconds{0.0};
 };

@@ -19,7 +19,7 @@ void write_summary_csv(const std::vector<SummaryRow>& rows, const std::string& p
     for (const auto& r : rows)
       csv << fmt::format("{},{},{},{:.10g},{},{:.10g},{:.6f},{},{},{},{}\n", r.seed, r.stage, r.stabilising ? 1 : 0,
                          r.gain_error, r.fss_entries, r.tracking_rmse, r.wall_seconds, r.interventions,
-                         r.fss_unfiltered, r.fss_active_new, r.config);
+                         r.fss_unfiltered, r.fss_certified, r.config);
     csv.flush();
     if (!csv.good()) {
       std::remove(tmp.c_str());
@@ -59,7 +59,7 @@ std::vector<SummaryRow> read_summary_csv(const std::string& path) {
       if (f.size() >= 9) r.interventions = std::stoll(f[7]);
       if (f.size() == 11) {
         r.fss_unfiltered = std::stoll(f[8]);
-        r.fss_active_new = std::stoll(f[9]);
+        r.fss_certified = std::stoll(f[9]);
       }
       if (f.size() >= 9) r.config = f.back();
       rows.push_back(r);

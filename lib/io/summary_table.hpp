@@ -16,14 +16,14 @@ struct SummaryRow {
   double wall_seconds{0.0};
   std::int64_t interventions{0};
   std::int64_t fss_unfiltered{0};  ///< FSS steps with no filter active (before the first model)
-  std::int64_t fss_active_new{0};  ///< FSS steps with the filter active, excursion begun while active
+  std::int64_t fss_certified{0};   ///< FSS steps after the filter's first certificate
   std::string config;
 };
 
 /// Column names, in file order; the first seven are the contract of issue 2.
 inline const char* kSummaryHeader =
     "seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds,interventions,fss_unfiltered,"
-    "fss_active_new,config";
+    "fss_certified,config";
 
 /// Writes the rows atomically (temporary + rename). @throws RunError.
 void write_summary_csv(const std::vector<SummaryRow>& rows, const std::string& path);

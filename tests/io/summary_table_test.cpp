@@ -28,13 +28,13 @@ TEST_CASE("summary.csv round-trips every column", "[io]") {
   a.wall_seconds = 1.5;
   a.interventions = 99;
   a.fss_unfiltered = 5;
-  a.fss_active_new = 3;
+  a.fss_certified = 3;
   a.config = "safe_curriculum";
   io::SummaryRow b = a;
   b.seed = 2;
   b.stabilising = false;
   b.fss_unfiltered = 0;
-  b.fss_active_new = 0;
+  b.fss_certified = 0;
   const std::string path = temp_path("roundtrip.csv");
   io::write_summary_csv({a, b}, path);
   const auto rows = io::read_summary_csv(path);
@@ -47,10 +47,10 @@ TEST_CASE("summary.csv round-trips every column", "[io]") {
   CHECK(rows[0].fss_entries == 17);
   CHECK(rows[0].interventions == 99);
   CHECK(rows[0].fss_unfiltered == 5);
-  CHECK(rows[0].fss_active_new == 3);
+  CHECK(rows[0].fss_certified == 3);
   CHECK(rows[0].config == "safe_curriculum");
   CHECK_FALSE(rows[1].stabilising);
-  CHECK(rows[1].fss_active_new == 0);
+  CHECK(rows[1].fss_certified == 0);
 }
 
 TEST_CASE("summary.csv of earlier versions (7 and 9 columns) is read; other widths are not", "[io]") {
@@ -65,7 +65,7 @@ TEST_CASE("summary.csv of earlier versions (7 and 9 columns) is read; other widt
   REQUIRE(rows.size() == 2);
   CHECK(rows[0].interventions == 4);
   CHECK(rows[0].config == "flat");
-  CHECK(rows[0].fss_active_new == 0);
+  CHECK(rows[0].fss_certified == 0);
   CHECK(rows[1].fss_entries == 3);
   CHECK(rows[1].config.empty());
   {
