@@ -1,6 +1,10 @@
 // scl bench: simulated seconds per wall second on one thread, measured in this run, for the
-// built-in benchmark configs, with HDF5 recording on (and off, for the ratio).
+// built-in benchmark configs, with HDF5 recording on (and off, for the ratio). Each case runs
+// `--seeds` seeds back to back; the median over `--repeats` repetitions is reported, as wall
+// time and as this thread's CPU time (the latter is what a loaded machine does not distort).
+// The filter's cost is the safe curriculum against the same config with `safety: none`.
 #include <fmt/format.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -18,8 +22,10 @@ namespace scl::app {
 namespace {
 
 struct BenchCase {
+  const char* label;
   const char* config;
-  double authors_rate;  ///< simulated s per wall s of the authors' Python code on this machine (issue figures)
+  std::vector<std::string> sets;
+  double authors_rate;  ///< simulated s per wall s of the authors' Python code (issue figures; 0: none)
 };
 
 double simulated_seconds(const experiment::RunSpec& spec) {
@@ -33,46 +39,72 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+double thread_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+struct Timing {
+  double wall{0.0}, cpu{0.0}, wall_no_io{0.0};
+};
+
 }  // namespace
 
 void add_bench_command(CLI::App& app, Globals& globals) {
-  auto repeats = std::make_shared<int>(5);
+  auto repeats = std::make_shared<int>(3);
+  auto seeds = std::make_shared<int>(5);
   CLI::App* cmd = app.add_subcommand("bench", "benchmark: simulated seconds per wall second, one thread");
-  cmd->add_option("--repeats", *repeats, "timed repetitions per case (median reported)");
-  cmd->callback([repeats, &globals]() {
-    const std::vector<BenchCase> cases = {{"msd/flat_online", 2.3},
-                                          {"msd/curriculum", 7.0},
-                                          {"msd/curriculum_noise", 7.0},
-                                          {"msd/safe_curriculum", 0.33}};
+  cmd->add_option("--repeats", *repeats, "timed repetitions per case (median reported)")->check(CLI::Range(1, 1000));
+  cmd->add_option("--seeds", *seeds, "seeds per case, run back to back (1..N)")->check(CLI::Range(1, 1000));
+  cmd->callback([repeats, seeds, &globals]() {
+    const std::vector<BenchCase> cases = {
+        {"msd/flat_online", "msd/flat_online", {}, 2.3},
+        {"msd/curriculum", "msd/curriculum", {}, 7.0},
+        {"msd/curriculum_noise", "msd/curriculum_noise", {}, 7.0},
+        {"msd/safe_curriculum", "msd/safe_curriculum", {}, 0.33},
+        {"  same, filter off", "msd/safe_curriculum", {"defaults.safety={type: none}"}, 0.0}};
     const auto dir = std::filesystem::temp_directory_path() / fmt::format("scl-bench-{}", ::getpid());
     std::filesystem::create_directories(dir);
-    fmt::print("{:<22} {:>8} {:>12} {:>14} {:>14} {:>10} {:>12}\n", "case", "sim [s]", "wall [ms]",
-               "sim-s/wall-s", "no-record", "rec cost", "vs authors");
-    std::vector<double> filter_cost;  // wall time without and with the filter, same task
+    fmt::print("{} seeds per case, median of {} repetitions, one thread\n", *seeds, *repeats);
+    fmt::print("{:<22} {:>8} {:>11} {:>13} {:>13} {:>11} {:>9} {:>11}\n", "case", "sim [s]", "wall [ms]",
+               "sim-s/wall-s", "sim-s/cpu-s", "no-record", "rec cost", "vs authors");
+    std::vector<Timing> timings;
     for (const auto& c : cases) {
-      const auto spec = load_spec(c.config, {}, std::nullopt);
-      std::vector<double> with_io, without_io;
-      for (int r = 0; r < std::max(1, *repeats); ++r) {
-        const auto t0 = std::chrono::steady_clock::now();
-        const auto record = experiment::run(spec, kVersion);
-        const auto t1 = std::chrono::steady_clock::now();
-        io::write_hdf5(record, (dir / "bench.h5").string());
-        const auto t2 = std::chrono::steady_clock::now();
-        without_io.push_back(std::chrono::duration<double>(t1 - t0).count());
-        with_io.push_back(std::chrono::duration<double>(t2 - t0).count());
+      auto spec = load_spec(c.config, c.sets, std::nullopt);
+      std::vector<double> wall, cpu, wall_no_io;
+      for (int r = 0; r < *repeats; ++r) {
+        double w = 0.0, u = 0.0, wo = 0.0;
+        for (int s = 1; s <= *seeds; ++s) {
+          spec.seed = static_cast<std::uint64_t>(s);
+          const double c0 = thread_cpu_seconds();
+          const auto t0 = std::chrono::steady_clock::now();
+          const auto record = experiment::run(spec, kVersion);
+          const auto t1 = std::chrono::steady_clock::now();
+          io::write_hdf5(record, (dir / "bench.h5").string());
+          const auto t2 = std::chrono::steady_clock::now();
+          u += thread_cpu_seconds() - c0;
+          wo += std::chrono::duration<double>(t1 - t0).count();
+          w += std::chrono::duration<double>(t2 - t0).count();
+        }
+        wall.push_back(w);
+        cpu.push_back(u);
+        wall_no_io.push_back(wo);
       }
-      const double sim = simulated_seconds(spec);
-      const double w = median(with_io), wo = median(without_io);
-      if (std::string(c.config) == "msd/curriculum_noise" || std::string(c.config) == "msd/safe_curriculum")
-        filter_cost.push_back(w);
-      fmt::print("{:<22} {:>8.1f} {:>12.2f} {:>14.0f} {:>14.0f} {:>9.2f}x {:>11.0f}x\n", c.config, sim,
-                 1e3 * w, sim / w, sim / wo, w / wo, (sim / w) / c.authors_rate);
+      const Timing t{median(wall), median(cpu), median(wall_no_io)};
+      timings.push_back(t);
+      const double sim = simulated_seconds(spec) * *seeds;
+      const std::string authors = c.authors_rate > 0 ? fmt::format("{:.0f}x", (sim / t.wall) / c.authors_rate) : "";
+      fmt::print("{:<22} {:>8.0f} {:>11.1f} {:>13.0f} {:>13.0f} {:>11.0f} {:>8.2f}x {:>11}\n", c.label, sim,
+                 1e3 * t.wall, sim / t.wall, sim / t.cpu, sim / t.wall_no_io, t.wall / t.wall_no_io, authors);
     }
     fmt::print("(sim-s/wall-s with HDF5 recording on; 'vs authors' divides by the authors' Python "
                "figure quoted in the issue, not measured here)\n");
-    if (filter_cost.size() == 2)
-      fmt::print("safety filter cost: msd/safe_curriculum takes {:.2f}x the wall time of msd/curriculum_noise\n",
-                 filter_cost[1] / filter_cost[0]);
+    const Timing& with = timings[3];
+    const Timing& without = timings[4];
+    fmt::print("safety filter cost: msd/safe_curriculum takes {:.2f}x the wall time ({:.2f}x the CPU time) of the "
+               "same config with the filter off\n",
+               with.wall / without.wall, with.cpu / without.cpu);
     std::filesystem::remove_all(dir);
     globals.exit_code = kOk;
   });

@@ -69,6 +69,8 @@
 #include <cfenv>
 #include <cfloat>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <functional>
 #include <limits>
 #include <stdexcept>
@@ -91,11 +93,17 @@ static_assert(std::numeric_limits<double>::is_iec559, "scl::interval needs IEEE 
 
 /// The next double above / below x (fact F2 in the header comment).
 inline double next_up(double x) {
-  return std::nextafter(x, std::numeric_limits<double>::infinity());
+  // std::nextafter(x, +inf) without the libm call (it dominated the projection's profile):
+  // IEEE binary64 values are ordered like their sign-magnitude bit patterns.
+  if (x != x || x == std::numeric_limits<double>::infinity()) return x;
+  if (x == 0.0) return std::numeric_limits<double>::denorm_min();
+  std::uint64_t b;
+  std::memcpy(&b, &x, sizeof b);
+  b = x > 0.0 ? b + 1 : b - 1;
+  std::memcpy(&x, &b, sizeof x);
+  return x;
 }
-inline double next_down(double x) {
-  return std::nextafter(x, -std::numeric_limits<double>::infinity());
-}
+inline double next_down(double x) { return -next_up(-x); }
 
 /// Rigorous ends of [mid ± rad]: inf(mid, rad) <= mid − rad and sup(mid, rad) >= mid + rad in
 /// exact arithmetic (fl(mid − rad) alone may lie half an ulp inside).
@@ -236,6 +244,7 @@ class Propagator {
   std::vector<InputRow> rows_;
   // Projection tube: column j is the enclosure of X_j.
   Eigen::MatrixXd tube_mid_, tube_rad_;
+  mutable Eigen::VectorXd cr_;  ///< workspace of enclose(): |c| + r
   int last_rebuilds_{0};
 };
 
@@ -339,15 +348,14 @@ void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
                          Eigen::Ref<Eigen::VectorXd> out_mid,
                          Eigen::Ref<Eigen::VectorXd> out_rad) const {
   const Eigen::MatrixXd& Bc = model_.Bc;
-  out_mid.setZero();
-  out_rad.setZero();
-  double scale = 1.0;  // 1 + Σ(|c| + r) + Σμ + Σα, for the underflow term
-  for (Eigen::Index j = 0; j < nx_; ++j) {
-    const double cr = std::abs(c(j)) + r(j);
-    out_mid += c(j) * Mc.col(j);
-    out_rad += r(j) * A1.col(j) + cr * A2.col(j);
-    scale += cr;
-  }
+  // Matrix-vector products: every entry is still a sum of the same products, in some order,
+  // which is all the rounding argument above needs (it holds for any summation order, with or
+  // without fused multiply-add).
+  cr_ = c.cwiseAbs() + r;
+  out_mid.noalias() = Mc * c;
+  out_rad.noalias() = A1 * r;
+  out_rad.noalias() += A2 * cr_;
+  double scale = 1.0 + cr_.sum();  // 1 + Σ(|c| + r) + Σμ + Σα, for the underflow term
   for (Eigen::Index k = 0; k < m_; ++k) {
     const InputRow w = input(k);
     out_mid += w.mid * Bc.col(k);
