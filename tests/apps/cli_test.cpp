@@ -241,7 +241,8 @@ TEST_CASE("--resume skips complete runs and redoes missing ones", "[apps]") {
 
 TEST_CASE("--emit-slurm writes a job array and a dependent merge (run by a stand-in sbatch)", "[apps]") {
   // No Slurm here: a stand-in `sbatch` runs the submitted script at once, once per array index,
-  // which checks the emitted script's logic end to end (a real-Slurm test is still to come).
+  // which checks the emitted script's logic end to end without Slurm (scripts/slurm-test, ctest
+  // test `slurm`, submits it to a real single-node Slurm).
   const auto d = temp_dir("slurm");
   const auto bin = d / "bin";
   fs::create_directories(bin);
@@ -261,6 +262,7 @@ TEST_CASE("--emit-slurm writes a job array and a dependent merge (run by a stand
   const std::string script = read_file(d / "submit.sh");
   CHECK(script.find("#SBATCH --array=0-2") != std::string::npos);
   CHECK(script.find("--dependency=afterok:") != std::string::npos);
+  CHECK(script.find("--kill-on-invalid-dep=yes") != std::string::npos);
   REQUIRE(shell("PATH=" + bin.string() + ":$PATH bash " + (d / "submit.sh").string() + " > /dev/null 2>&1") == 0);
   REQUIRE(run("sweep " + cfg + " --runs 6 -q --out " + (d / "local").string()).code == 0);
   CHECK(strip_wall(read_file(out / "summary.csv")) == strip_wall(read_file(d / "local" / "summary.csv")));
