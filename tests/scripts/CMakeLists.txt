@@ -2,3 +2,11 @@
 # matplotlib; the test reports "skipped" without them).
 add_test(NAME plots COMMAND ${PROJECT_SOURCE_DIR}/tests/scripts/plot_test.sh $<TARGET_FILE:scl>)
 set_tests_properties(plots PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+
+# `scl sweep --emit-slurm` on a real single-node Slurm (scripts/slurm-test): installs Debian's
+# slurm-wlm and munge if missing, starts munged, slurmctld and slurmd in a temporary directory,
+# runs a sweep as a job array plus a merge job and compares it with the same sweep run locally.
+# About 30 s; runs alone (it starts daemons); skipped (77) where Slurm cannot be installed or
+# started. `ctest -LE slurm` (or scripts/test --no-slurm) leaves it out.
+add_test(NAME slurm COMMAND ${PROJECT_SOURCE_DIR}/scripts/slurm-test --scl $<TARGET_FILE:scl>)
+set_tests_properties(slurm PROPERTIES SKIP_RETURN_CODE 77 RUN_SERIAL TRUE TIMEOUT 1200 LABELS slurm)
