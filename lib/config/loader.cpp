@@ -413,7 +413,7 @@ experiment::TransferSpec read_transfer(const Field& f) {
 
 experiment::SysidSpec read_sysid(const Field& f, const Signals& sig) {
   const MapField m(f, {"enabled", "window", "window_length", "forgetting", "sample_factor", "bound",
-                       "lambda", "record_every"});
+                       "lambda", "record_every", "update_every"});
   experiment::SysidSpec s;
   auto& o = s.options;
   if (auto v = m.get("enabled")) s.enabled = read_bool(*v);
@@ -432,6 +432,7 @@ experiment::SysidSpec read_sysid(const Field& f, const Signals& sig) {
     o.bound = read_choice(*v, {"uniform", "normal"}) == 0 ? sysid::BoundType::kUniform : sysid::BoundType::kNormal;
   if (auto v = m.get("lambda")) o.lambda = read_number(*v, Sign::kPositive);
   if (auto v = m.get("record_every")) s.record_every = static_cast<int>(read_integer(*v, 1, 1000000000));
+  if (auto v = m.get("update_every")) o.update_every = static_cast<int>(read_integer(*v, 1, 1000000000));
   const std::size_t needed = std::max(sig.states.size() + sig.inputs.size(), sig.references.size());
   if (o.window == sysid::Window::kSliding && static_cast<std::size_t>(o.window_length) <= needed)
     (m.get("window_length") ? *m.get("window_length") : f)

@@ -219,7 +219,8 @@ void write_stage(Block b, const experiment::StageSpec& s) {
                      ", window_length: " + std::to_string(o.window_length) + ", forgetting: " + num(o.forgetting) +
                      ", sample_factor: " + num(o.sample_factor) + ", bound: " +
                      (o.bound == sysid::BoundType::kUniform ? "uniform" : "normal") + ", lambda: " + num(o.lambda) +
-                     ", record_every: " + std::to_string(s.sysid.record_every) + "}");
+                     ", record_every: " + std::to_string(s.sysid.record_every) +
+                     ", update_every: " + std::to_string(o.update_every) + "}");
   if (const auto* sh = std::get_if<experiment::SherpaSpec>(&s.safety)) {
     static const char* kLast[] = {"backup_gain", "zero", "pass_through", "model_gain"};
     Block safety = b.nested("safety");

@@ -317,7 +317,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
   // Model-based backup candidate (SherpaSpec::model_backup): the certainty-equivalent LQT gain
   // of the identified midpoint model, same Q, R, γ and supervisor rows as the agent's task.
   agent::LqtTask task_est = task;
-  std::int64_t model_updates = 0;
+  std::int64_t last_model_gain_step = -1, seen_updates = 0;
   interval::IntervalModel imodel{Eigen::MatrixXd::Zero(nx, nx), Eigen::MatrixXd::Zero(nx, nx),
                                  Eigen::MatrixXd::Zero(nx, m), Eigen::MatrixXd::Zero(nx, m)};
   const Eigen::MatrixXd A_true = model.A, B_true = model.B, F_true = reference.F();
@@ -469,7 +469,8 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
       if (ident) {
         const bool valid = ident->observe(y.head(n), u, y_next.head(n), y.tail(p), y_next.tail(p));
         const sysid::UncertainModel& est = ident->model();
-        if (valid) {
+        if (valid && ident->updates() != seen_updates) {  // a new solve: hand the model on
+          seen_updates = ident->updates();
           if (rec.metrics.first_model_time < 0)
             rec.metrics.first_model_time = static_cast<double>(s + 1) * spec.dt;
           imodel.Tc.topLeftCorner(n, n) = est.A;
@@ -480,7 +481,8 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
           imodel.Br.topRows(n) = est.dB;
           filter->set_model(imodel);
           if (sherpa != nullptr && sherpa_spec->model_backup &&
-              model_updates++ % sherpa_spec->model_backup_every == 0) {
+              (last_model_gain_step < 0 || k - last_model_gain_step >= sherpa_spec->model_backup_every)) {
+            last_model_gain_step = k;
             task_est.T = imodel.Tc;
             task_est.B1 = imodel.Bc;
             const agent::Optimum ce = agent::lqt_optimum(task_est, rec.supervisor_K);

@@ -50,6 +50,8 @@ bool IdentifierOptions::is_valid(std::string* why) const {
     os << "lambda: " << lambda << " must be finite and > 0";
   } else if (!(min_rcond >= 0.0 && min_rcond < 1.0)) {
     os << "min_rcond: " << min_rcond << " must be in [0, 1)";
+  } else if (update_every < 1) {
+    os << "update_every: " << update_every << " must be >= 1";
   } else {
     return true;
   }
@@ -201,11 +203,14 @@ bool LeastSquaresIdentifier::observe(const Eigen::Ref<const Eigen::VectorXd>& x,
     }
   }
   ++model_.samples;
-  if (model_.samples >= first_estimate_after_) update();
+  if (model_.samples >= first_estimate_after_ &&
+      (model_.samples - first_estimate_after_) % options_.update_every == 0)
+    update();
   return model_.valid;
 }
 
 void LeastSquaresIdentifier::update() {
+  ++updates_;
   if (plant_.solve(effective_, options_.min_rcond)) {
     const auto& theta = plant_.theta_t();
     const auto& sd = plant_.stddev();

@@ -45,6 +45,9 @@ struct IdentifierOptions {
   /// A solve whose equilibrated Gram matrix has a reciprocal condition estimate below this is
   /// rejected (the previous estimate is kept).
   double min_rcond{1e-13};
+  /// After the first estimate, re-solve every this many samples (1: every sample, as the
+  /// authors' code; the sufficient statistics are updated every sample either way).
+  int update_every{1};
 
   /// False, with the field, value and rule in `why` (if given), for an invalid option.
   bool is_valid(std::string* why = nullptr) const;
@@ -93,6 +96,9 @@ class LeastSquaresIdentifier {
   double plant_rcond() const { return plant_.rcond(); }
   double reference_rcond() const { return p_ > 0 ? reference_->rcond() : 1.0; }
 
+  /// Number of solves attempted so far (changes when the model may have changed).
+  std::int64_t updates() const { return updates_; }
+
  private:
   void update();
 
@@ -107,6 +113,7 @@ class LeastSquaresIdentifier {
   Eigen::MatrixXd ring_plant_, ring_reference_;  // sliding: one sample row per column
   Eigen::VectorXd row_plant_, row_reference_;
   Eigen::Index ring_head_{0};
+  std::int64_t updates_{0};
   Eigen::Index in_window_{0};
   Eigen::Index shadow_count_{0};
   double effective_{0.0};
