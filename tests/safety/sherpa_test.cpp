@@ -217,3 +217,45 @@ TEST_CASE("last resort model_gain applies the model gain when nothing is certifi
   filter.set_model_gain(K_model);
   CHECK_FALSE(filter.has_model_gain());
 }
+
+TEST_CASE("visited-state index: exact against a brute-force scan, also across cell borders", "[safety]") {
+  // Six closeness states, three of them keys: a query must find a visited state in a
+  // neighbouring cell as well (the own-cell search of earlier versions missed those).
+  const std::vector<int> states{0, 1, 2, 3, 4, 5};
+  const Eigen::VectorXd delta = Eigen::VectorXd::Constant(6, 0.2);
+  VisitedIndex idx(states, delta, 12, 64);
+  Rng rng(11);
+  std::vector<Eigen::VectorXd> visited;
+  for (int i = 0; i < 400; ++i) {
+    Eigen::VectorXd v(6);
+    for (int j = 0; j < 6; ++j) v(j) = rng.uniform(-0.6, 0.6);
+    idx.add(v);
+    visited.push_back(v);
+  }
+  int agree = 0, hits = 0;
+  for (int q = 0; q < 20000; ++q) {
+    Eigen::VectorXd mid(6), rad(6);
+    for (int j = 0; j < 6; ++j) {
+      mid(j) = rng.uniform(-0.7, 0.7);
+      rad(j) = rng.uniform(0.0, 0.1);
+    }
+    bool brute = false;
+    for (const auto& v : visited) {
+      bool inside = true;
+      for (int j = 0; j < 6 && inside; ++j) inside = std::abs(mid(j) - v(j)) + rad(j) <= delta(j);
+      brute = brute || inside;
+    }
+    const bool fast = idx.close(mid, rad);
+    agree += fast == brute;
+    hits += brute;
+    if (fast != brute) FAIL("query " << q << ": index " << fast << ", brute force " << brute);
+  }
+  CHECK(agree == 20000);
+  CHECK(hits > 100);  // the test exercises both answers
+  // A visited state just across a key-cell border (cells are 0.4 wide: border at 0.4).
+  VisitedIndex border(states, delta);
+  Eigen::VectorXd v = Eigen::VectorXd::Constant(6, 0.41), mid = Eigen::VectorXd::Constant(6, 0.39),
+                  rad = Eigen::VectorXd::Constant(6, 0.01);
+  border.add(v);
+  CHECK(border.close(mid, rad));
+}
