@@ -50,7 +50,7 @@ class SafeSet {
 /// make a query fail, never succeed, so the index stays conservative.
 class VisitedIndex {
  public:
-  VisitedIndex(std::vector<int> states, Eigen::VectorXd delta, int capacity_log2 = 12, int per_cell = 8);
+  VisitedIndex(std::vector<int> states, Eigen::VectorXd delta, int capacity_log2 = 12, int per_cell = 16);
   void add(const Eigen::Ref<const Eigen::VectorXd>& X);
   bool close(const Eigen::Ref<const Eigen::VectorXd>& mid, const Eigen::Ref<const Eigen::VectorXd>& rad) const;
   /// Narrowness: rad <= δ on every closeness state.
