@@ -48,28 +48,22 @@ bool SafeSet::in_fss(const Eigen::Ref<const Eigen::VectorXd>& x) const {
 VisitedIndex::VisitedIndex(std::vector<int> states, Eigen::VectorXd delta, int capacity_log2, int per_cell)
     : states_(std::move(states)),
       delta_(std::move(delta)),
-      key_states_(std::min<int>(kMaxKeyStates, static_cast<int>(states_.size()))),
       capacity_(std::int64_t{1} << capacity_log2),
       per_cell_(per_cell) {
   if (delta_.size() != static_cast<Eigen::Index>(states_.size()) || !(delta_.array() > 0.0).all())
     throw std::invalid_argument("VisitedIndex: one positive delta per closeness state");
-  if (capacity_log2 < 1 || capacity_log2 > 30 || per_cell < 1)
-    throw std::invalid_argument("VisitedIndex: capacity_log2 in [1, 30] and per_cell >= 1");
   keys_.assign(static_cast<std::size_t>(capacity_), 0);
   used_.assign(static_cast<std::size_t>(capacity_), 0);
   count_.assign(static_cast<std::size_t>(capacity_), 0);
   reps_.assign(static_cast<std::size_t>(capacity_) * static_cast<std::size_t>(per_cell_) * states_.size(), 0.0);
 }
 
-std::int64_t VisitedIndex::cell(double x, int i) const {
-  const double c = std::floor(x / (2.0 * delta_(i)));
-  return static_cast<std::int64_t>(std::max(-1e15, std::min(1e15, c)));
-}
-
-std::uint64_t VisitedIndex::key(const std::int64_t* coords) const {
+std::uint64_t VisitedIndex::key(const Eigen::Ref<const Eigen::VectorXd>& X) const {
   std::uint64_t h = 0x9E3779B97F4A7C15ULL;
-  for (int i = 0; i < key_states_; ++i) {
-    h ^= static_cast<std::uint64_t>(coords[i]) + 0x9E3779B97F4A7C15ULL + (h << 6) + (h >> 2);
+  for (std::size_t i = 0; i < states_.size(); ++i) {
+    const double c = std::floor(X(states_[i]) / delta_(static_cast<Eigen::Index>(i)));
+    const auto q = static_cast<std::uint64_t>(static_cast<std::int64_t>(std::max(-1e15, std::min(1e15, c))));
+    h ^= q + 0x9E3779B97F4A7C15ULL + (h << 6) + (h >> 2);
     h *= 0xBF58476D1CE4E5B9ULL;
   }
   return h;
@@ -101,17 +95,15 @@ std::int64_t VisitedIndex::insert(std::uint64_t k) {
 
 void VisitedIndex::add(const Eigen::Ref<const Eigen::VectorXd>& X) {
   if (!X.allFinite()) return;
-  std::int64_t coords[kMaxKeyStates] = {0, 0, 0};
-  for (int i = 0; i < key_states_; ++i) coords[i] = cell(X(states_[static_cast<std::size_t>(i)]), i);
-  const std::int64_t s = insert(key(coords));
+  const std::int64_t s = insert(key(X));
   if (s < 0) return;
-  std::int64_t& c = count_[static_cast<std::size_t>(s)];
+  int& c = count_[static_cast<std::size_t>(s)];
+  if (c >= per_cell_) return;
   const std::size_t k = states_.size();
-  const auto pos = static_cast<std::size_t>(c % per_cell_);
-  double* rep = reps_.data() + (static_cast<std::size_t>(s) * static_cast<std::size_t>(per_cell_) + pos) * k;
+  double* rep = reps_.data() + (static_cast<std::size_t>(s) * static_cast<std::size_t>(per_cell_) + static_cast<std::size_t>(c)) * k;
   for (std::size_t i = 0; i < k; ++i) rep[i] = X(states_[i]);
-  if (c < per_cell_) ++stored_;
   ++c;
+  ++stored_;
 }
 
 bool VisitedIndex::narrow(const Eigen::Ref<const Eigen::VectorXd>& rad) const {
@@ -120,42 +112,18 @@ bool VisitedIndex::narrow(const Eigen::Ref<const Eigen::VectorXd>& rad) const {
   return true;
 }
 
-bool VisitedIndex::scan(std::int64_t s, const Eigen::Ref<const Eigen::VectorXd>& mid,
-                        const Eigen::Ref<const Eigen::VectorXd>& rad) const {
+bool VisitedIndex::close(const Eigen::Ref<const Eigen::VectorXd>& mid, const Eigen::Ref<const Eigen::VectorXd>& rad) const {
+  if (!mid.allFinite()) return false;
+  const std::int64_t s = find(key(mid));
+  if (s < 0) return false;
   const std::size_t k = states_.size();
-  const auto n = static_cast<int>(std::min<std::int64_t>(count_[static_cast<std::size_t>(s)], per_cell_));
-  for (int j = 0; j < n; ++j) {
+  const int c = count_[static_cast<std::size_t>(s)];
+  for (int j = 0; j < c; ++j) {
     const double* rep = reps_.data() + (static_cast<std::size_t>(s) * static_cast<std::size_t>(per_cell_) + static_cast<std::size_t>(j)) * k;
     bool inside = true;
     for (std::size_t i = 0; i < k && inside; ++i)
       inside = std::abs(mid(states_[i]) - rep[i]) + rad(states_[i]) <= delta_(static_cast<Eigen::Index>(i));
     if (inside) return true;
-  }
-  return false;
-}
-
-bool VisitedIndex::close(const Eigen::Ref<const Eigen::VectorXd>& mid, const Eigen::Ref<const Eigen::VectorXd>& rad) const {
-  if (!mid.allFinite() || !narrow(rad)) return false;
-  // A qualifying v has |v_i − mid_i| <= δ_i − rad_i: on a key state that interval is at most 2δ
-  // wide, so it meets at most two 2δ-cells.
-  std::int64_t lo[kMaxKeyStates] = {0, 0, 0}, hi[kMaxKeyStates] = {0, 0, 0};
-  for (int i = 0; i < key_states_; ++i) {
-    const auto si = states_[static_cast<std::size_t>(i)];
-    const double slack = delta_(i) - rad(si);
-    lo[i] = cell(mid(si) - slack, i);
-    hi[i] = cell(mid(si) + slack, i);
-  }
-  std::int64_t coords[kMaxKeyStates] = {0, 0, 0};
-  const int combos = 1 << key_states_;
-  for (int b = 0; b < combos; ++b) {
-    bool valid = true;
-    for (int i = 0; i < key_states_; ++i) {
-      coords[i] = (b >> i) & 1 ? hi[i] : lo[i];
-      if ((b >> i) & 1 && hi[i] == lo[i]) valid = false;  // the same cell: already visited
-    }
-    if (!valid) continue;
-    const std::int64_t s = find(key(coords));
-    if (s >= 0 && scan(s, mid, rad)) return true;
   }
   return false;
 }

@@ -39,41 +39,33 @@ class SafeSet {
   Eigen::VectorXd fss_lower_, fss_upper_, reach_, lower_, upper_;
 };
 
-/// Visited safe states on the closeness states, in a fixed-size open-addressing table (memory
-/// bounded, no allocation after construction). A query box [mid ± rad] is "close" if some stored
-/// visited state v has |v − mid| + rad <= δ on every closeness state, i.e. the box lies in v's
-/// δ-box. The table is keyed on the first min(3, k) closeness states only, in cells 2δ wide, so a
-/// query looks at the at most 2 cells per key state that can hold such a v (at most 8 cells)
-/// and scans their states on every closeness state: the search is exact over the stored states,
-/// in any number of closeness states (a grid over all of them would need 2^k cells per query).
-/// Each cell keeps its `per_cell` most recent states (a ring); a state never stored can only
-/// make a query fail, never succeed, so the index stays conservative.
+/// Visited safe states on the closeness states, indexed by a grid of δ-cells in a fixed-size
+/// open-addressing table (memory bounded, no allocation after construction). A query box
+/// [mid ± rad] is "close" if some visited state v in mid's cell has |v − mid| + rad <= δ on every
+/// closeness state, i.e. the box lies in v's δ-box. Only mid's own cell is searched, so the
+/// index is conservative: it never certifies a box that is not inside a visited δ-box, and may
+/// miss one whose state lies in a neighbouring cell.
 class VisitedIndex {
  public:
-  VisitedIndex(std::vector<int> states, Eigen::VectorXd delta, int capacity_log2 = 12, int per_cell = 16);
+  VisitedIndex(std::vector<int> states, Eigen::VectorXd delta, int capacity_log2 = 14, int per_cell = 4);
   void add(const Eigen::Ref<const Eigen::VectorXd>& X);
   bool close(const Eigen::Ref<const Eigen::VectorXd>& mid, const Eigen::Ref<const Eigen::VectorXd>& rad) const;
   /// Narrowness: rad <= δ on every closeness state.
   bool narrow(const Eigen::Ref<const Eigen::VectorXd>& rad) const;
   std::int64_t size() const { return stored_; }
-  static constexpr int kMaxKeyStates = 3;
 
  private:
-  std::int64_t cell(double x, int i) const;  ///< cell coordinate along key state i
-  std::uint64_t key(const std::int64_t* coords) const;
+  std::uint64_t key(const Eigen::Ref<const Eigen::VectorXd>& X) const;
   std::int64_t find(std::uint64_t key) const;  ///< slot holding key, or -1
   std::int64_t insert(std::uint64_t key);      ///< slot for key (new if needed), -1 if full
-  bool scan(std::int64_t slot, const Eigen::Ref<const Eigen::VectorXd>& mid,
-            const Eigen::Ref<const Eigen::VectorXd>& rad) const;
   std::vector<int> states_;
   Eigen::VectorXd delta_;
-  int key_states_;
   std::int64_t capacity_;
   int per_cell_;
   std::vector<std::uint64_t> keys_;
   std::vector<std::uint8_t> used_;
-  std::vector<std::int64_t> count_;  ///< states ever added to the cell (ring position)
-  std::vector<double> reps_;         ///< capacity x per_cell x k
+  std::vector<int> count_;
+  std::vector<double> reps_;  ///< capacity x per_cell x k
   std::int64_t cells_{0}, stored_{0};
 };
 
