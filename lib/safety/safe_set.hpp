@@ -44,7 +44,12 @@ class SafeSet {
 /// [mid ± rad] is "close" if some visited state v in mid's cell has |v − mid| + rad <= δ on every
 /// closeness state, i.e. the box lies in v's δ-box. Only mid's own cell is searched, so the
 /// index is conservative: it never certifies a box that is not inside a visited δ-box, and may
-/// miss one whose state lies in a neighbouring cell.
+/// miss one whose state lies in a neighbouring cell. This is kept on purpose: an exact search
+/// over the neighbouring cells was tried and, on the MSD safe curriculum (200 runs), raised the
+/// runs with FSS steps after a certificate from 1 to 7 and lowered the stabilising rate after
+/// stage 3 from 93.5 % to 86 %: with the thesis' δ = 0.2 the ergodicity argument is approximate
+/// (a visited state within δ may itself have been heading for the wall), and the stricter
+/// own-cell test rejects more of those certificates.
 class VisitedIndex {
  public:
   VisitedIndex(std::vector<int> states, Eigen::VectorXd delta, int capacity_log2 = 14, int per_cell = 4);
