@@ -4,7 +4,7 @@ set(SCL_EMBEDDED_CONFIGS
   msd/one_mass msd/flat_online msd/flat_offline msd/curriculum msd/curriculum_noise
   msd/safe_curriculum
   quadrotor/flat quadrotor/curriculum)
-set(SCL_DEFAULT_CONFIG msd/curriculum)
+set(SCL_DEFAULT_CONFIG msd/safe_curriculum)
 set(embedded_cpp ${CMAKE_CURRENT_BINARY_DIR}/embedded_configs.cpp)
 set(entries "")
 foreach(cfg ${SCL_EMBEDDED_CONFIGS})
