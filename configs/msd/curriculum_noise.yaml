@@ -8,8 +8,9 @@
 # v0 ∈ [−0.25, 0.25] m/s (thesis §8.2–8.3, Tables 1–2). The reference frequency is not stated
 # in the thesis; ω = 1 rad/s as in every MSD config. Stage masses: m2 (m = 0.8, k = 3, c = −1)
 # and m1 (m = 0.3, k = −1, c = 6) of Table 1; mass m3 alone is stable ({−1.734, −5.766}).
-# sample_factor 3: epochs of 3·d(d+1)/2 transitions (the thesis' sensitivity study uses 5, which
-# gives fewer updates per stage; `--set` it to compare).
+# Agent sample_factor 20, as in the authors' noisy-curriculum configuration
+# (Configurations/MSD_CurL_Noise.py) and in configs/msd/safe_curriculum.yaml, of which this is the
+# no-filter baseline; with the noise-free curriculum's 3 the noisy VI regressions diverge.
 name: curriculum_noise
 description: "MSD curriculum 1 -> 2 -> 3 masses, 50 s per stage, measurement noise 0.0012, no filter"
 seed: 1
@@ -21,7 +22,7 @@ defaults:
   agent:
     algorithm: vi
     discount: 0.8
-    sample_factor: 3
+    sample_factor: 20
   excitation: {type: gaussian, mean: 0, std: 1.5}
   noise: {mean: 0, std: 0.0012}
   bounds: {lower: -5, upper: 5}
