@@ -79,18 +79,42 @@ LqtTask make_lqt_task(const plant::LtiModel& plant, const signal::Reference& ref
 
 Eigen::MatrixXd full_gain(const LqtTask& task, const Eigen::MatrixXd& K_agent,
                           const Eigen::MatrixXd& K_supervisor) {
-  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(task.m, task.n + task.p);
+  Eigen::MatrixXd K(task.m, task.n + task.p);
+  full_gain(task, K_agent, K_supervisor, K);
+  return K;
+}
+
+void full_gain(const LqtTask& task, const Eigen::MatrixXd& K_agent,
+               const Eigen::MatrixXd& K_supervisor, Eigen::Ref<Eigen::MatrixXd> K) {
+  if (K.rows() != task.m || K.cols() != task.n + task.p)
+    throw std::invalid_argument("full_gain: K must be m x (n+p)");
+  K.setZero();
   for (std::size_t i = 0; i < task.agent_inputs.size(); ++i)
     K.row(task.agent_inputs[i]) = K_agent.row(static_cast<Eigen::Index>(i));
   for (std::size_t i = 0; i < task.supervisor_inputs.size(); ++i)
     K.row(task.supervisor_inputs[i]) = K_supervisor.row(static_cast<Eigen::Index>(i));
-  return K;
 }
 
 double closed_loop_radius(const LqtTask& task, const Eigen::MatrixXd& K_full) {
-  const Eigen::MatrixXd A = task.T.topLeftCorner(task.n, task.n);
-  const Eigen::MatrixXd B = task.B1.topRows(task.n);
-  return linalg::spectral_radius(A - B * K_full.leftCols(task.n));
+  return ClosedLoopRadius(task)(K_full);
+}
+
+ClosedLoopRadius::ClosedLoopRadius(const LqtTask& task)
+    : n_(task.n),
+      A_(task.T.topLeftCorner(task.n, task.n)),
+      B_(task.B1.topRows(task.n)),
+      BK_(task.n, task.n),
+      A_cl_(task.n, task.n),
+      radius_(task.n) {}
+
+double ClosedLoopRadius::operator()(const Eigen::MatrixXd& K_full) {
+  if (K_full.rows() != B_.cols() || K_full.cols() < n_)
+    throw std::invalid_argument("closed_loop_radius: K must be m x (n+p)");
+  // A − B K_x, evaluated as the expression A - B * K would be (product first, then the
+  // difference), into preallocated matrices.
+  BK_.noalias() = B_ * K_full.leftCols(n_);
+  A_cl_ = A_ - BK_;
+  return radius_(A_cl_);
 }
 
 Optimum lqt_optimum(const LqtTask& task, const Eigen::MatrixXd& K_supervisor) {

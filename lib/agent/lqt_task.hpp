@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "linalg/dare.hpp"
+#include "linalg/eig.hpp"
 #include "plant/lti.hpp"
 #include "signal/reference.hpp"
 
@@ -66,10 +67,25 @@ Optimum lqt_optimum(const LqtTask& task, const Eigen::MatrixXd& K_supervisor);
 /// Full plant gain (m x (n+p), plant input order) from agent rows and supervisor rows.
 Eigen::MatrixXd full_gain(const LqtTask& task, const Eigen::MatrixXd& K_agent,
                           const Eigen::MatrixXd& K_supervisor);
+/// The same into `K` (m x (n+p)); does not allocate.
+void full_gain(const LqtTask& task, const Eigen::MatrixXd& K_agent,
+               const Eigen::MatrixXd& K_supervisor, Eigen::Ref<Eigen::MatrixXd> K);
 
 /// ρ(A_d − B_d K_x): spectral radius of the true plant's closed loop under the full gain
 /// (the reference oscillator is exogenous and not part of it).
 double closed_loop_radius(const LqtTask& task, const Eigen::MatrixXd& K_full);
+
+/// closed_loop_radius of one task with its workspace sized once: a call does not allocate.
+class ClosedLoopRadius {
+ public:
+  explicit ClosedLoopRadius(const LqtTask& task);
+  double operator()(const Eigen::MatrixXd& K_full);
+
+ private:
+  Eigen::Index n_;
+  Eigen::MatrixXd A_, B_, BK_, A_cl_;
+  linalg::SpectralRadius radius_;
+};
 
 /// LQR supervisor (thesis Eq. 16): DARE of the true plant (A_d, B_d, Q_x, R) over every input,
 /// of which the rows of the inputs not driven by the agent are kept, padded with zeros on the

@@ -64,6 +64,11 @@ QLearner::QLearner(const LearnerOptions& options, Eigen::Index nx, Eigen::Index 
   H_candidate_.resize(d_, d_);
   h_prev_.resize(nc_);
   rhs_.resize(rows_);
+  HZn_.resize(d_);
+  null_.resize(nc_, nc_);
+  lu_ = Eigen::FullPivLU<Eigen::MatrixXd>(ma_, ma_);
+  llt_ = Eigen::LLT<Eigen::MatrixXd>(ma_);
+  gain_rhs_.resize(ma_, nx_);
   for (Eigen::Index i = 0; i < d_; ++i)
     for (Eigen::Index j = i; j < d_; ++j) policy_feature_.push_back(i >= nx_ || j >= nx_);
   if (options.constant_feature) policy_feature_.push_back(false);
@@ -79,14 +84,42 @@ bool QLearner::set_kernel(const Eigen::MatrixXd& H) {
 }
 
 bool QLearner::derive_gain() {
-  const auto Huu = H_.bottomRightCorner(ma_, ma_);
-  Eigen::FullPivLU<Eigen::MatrixXd> lu(Huu);
-  if (!lu.isInvertible() || !H_.allFinite()) {
+  lu_.compute(H_.bottomRightCorner(ma_, ma_));
+  if (!lu_.isInvertible() || !H_.allFinite()) {
     K_.setZero();
     return false;
   }
-  K_ = lu.solve(H_.bottomLeftCorner(ma_, nx_));
+  // K = H_uu⁻¹ H_uX as FullPivLU::solve computes it (P A Q = L U, full rank here), into the
+  // preallocated gain_rhs_ instead of solve()'s temporary: c = P b, L c' = c, U c'' = c',
+  // K = Q c''.
+  gain_rhs_.noalias() = lu_.permutationP() * H_.bottomLeftCorner(ma_, nx_);
+  lu_.matrixLU().triangularView<Eigen::UnitLower>().solveInPlace(gain_rhs_);
+  lu_.matrixLU().triangularView<Eigen::Upper>().solveInPlace(gain_rhs_);
+  const auto& q = lu_.permutationQ().indices();
+  for (Eigen::Index i = 0; i < ma_; ++i) K_.row(q(i)) = gain_rhs_.row(i);
   return K_.allFinite();
+}
+
+void QLearner::solve_least_squares() {
+  // ColPivHouseholderQR::_solve_impl: c = Qᵀ b over the nonzero pivots, R11 c' = c, then
+  // scattered by the column permutation (zero on the dependent columns). Qᵀ b applies the
+  // reflectors H_0, H_1, ... in turn, as HouseholderSequence does for a vector, but on a
+  // fixed one-column block: Eigen's version, on a dynamic-column block, evaluates each
+  // reflector's τv into a heap temporary. The arithmetic is the same.
+  const Eigen::Index nz = qr_.nonzeroPivots();
+  if (nz == 0) {
+    h_.setZero();
+    return;
+  }
+  const Eigen::MatrixXd& packed = qr_.matrixQR();
+  double workspace = 0.0;
+  for (Eigen::Index k = 0; k < nz; ++k)
+    rhs_.tail(rows_ - k).applyHouseholderOnTheLeft(packed.col(k).tail(rows_ - k - 1),
+                                                    qr_.hCoeffs()(k), &workspace);
+  qr_.matrixQR().topLeftCorner(nz, nz).triangularView<Eigen::Upper>().solveInPlace(rhs_.head(nz));
+  const auto& perm = qr_.colsPermutation().indices();
+  for (Eigen::Index i = 0; i < nz; ++i) h_(perm(i)) = rhs_(i);
+  for (Eigen::Index i = nz; i < nc_; ++i) h_(perm(i)) = 0.0;
 }
 
 UpdateOutcome QLearner::observe(const Eigen::Ref<const Eigen::VectorXd>& X,
@@ -101,7 +134,8 @@ UpdateOutcome QLearner::observe(const Eigen::Ref<const Eigen::VectorXd>& X,
   if (options_.algorithm == Algorithm::kValueIteration) {
     Phi_.row(filled_).head(nf_) = phi_.transpose();
     if (nc_ > nf_) Phi_(filled_, nf_) = 1.0;
-    b_(filled_) = cost + gamma_ * (Zn_.dot(H_ * Zn_) + c_);
+    HZn_.noalias() = H_ * Zn_;
+    b_(filled_) = cost + gamma_ * (Zn_.dot(HZn_) + c_);
   } else {
     features(Zn_, phin_);
     Phi_.row(filled_).head(nf_) = (phi_ - gamma_ * phin_).transpose();
@@ -154,8 +188,12 @@ UpdateOutcome QLearner::solve() {
   if (rank < nc_) {
     // Null space of R P' is P [−R11⁻¹ R12; I]; reject if it touches a policy feature.
     const Eigen::Index nn = nc_ - rank;
-    const Eigen::MatrixXd R11 = R.topLeftCorner(rank, rank);
-    Eigen::MatrixXd N_top = -R11.triangularView<Eigen::Upper>().solve(R.topRightCorner(rank, nn));
+    // One triangular solve per null-space column: the blocked matrix solve would take its
+    // workspace from the heap for large kernels.
+    auto N_top = null_.topLeftCorner(rank, nn);
+    N_top = -R.topRightCorner(rank, nn);
+    for (Eigen::Index c = 0; c < nn; ++c)
+      R.topLeftCorner(rank, rank).triangularView<Eigen::Upper>().solveInPlace(N_top.col(c));
     const auto& perm = qr_.colsPermutation().indices();
     for (Eigen::Index c = 0; c < nn; ++c) {
       const double norm = std::sqrt(N_top.col(c).squaredNorm() + 1.0);
@@ -169,7 +207,7 @@ UpdateOutcome QLearner::solve() {
     }
   }
   rhs_.noalias() = b_ - Phi_ * h_prev_;
-  h_ = qr_.solve(rhs_);  // basic solution: zero change on the dependent columns
+  solve_least_squares();  // basic solution: zero change on the dependent columns
   h_ += h_prev_;
   h_.array() *= scale_.array();
   if (!h_.allFinite()) {
@@ -177,13 +215,13 @@ UpdateOutcome QLearner::solve() {
     return out;
   }
   unpack(h_.head(nf_), H_candidate_);
-  Eigen::FullPivLU<Eigen::MatrixXd> lu(H_candidate_.bottomRightCorner(ma_, ma_));
-  if (!lu.isInvertible()) {
+  lu_.compute(H_candidate_.bottomRightCorner(ma_, ma_));
+  if (!lu_.isInvertible()) {
     out.status = UpdateStatus::kSingularHuu;
     return out;
   }
-  Eigen::LLT<Eigen::MatrixXd> llt(H_candidate_.bottomRightCorner(ma_, ma_));
-  out.H_uu_positive_definite = llt.info() == Eigen::Success;
+  llt_.compute(H_candidate_.bottomRightCorner(ma_, ma_));
+  out.H_uu_positive_definite = llt_.info() == Eigen::Success;
   if (nc_ > nf_) c_ = h_(nf_);
   H_.swap(H_candidate_);
   derive_gain();

@@ -69,7 +69,8 @@ class QLearner {
   QLearner& operator=(const QLearner&) = delete;
 
   /// Records the transition (X_k, u_a,k, c_k, X_{k+1}); at the end of an epoch solves for the
-  /// next kernel. On rejection H and K are kept. Does not allocate between updates.
+  /// next kernel. On rejection H and K are kept. Does not allocate, also not in the epoch's
+  /// update (every workspace is sized in the constructor; tests/no_malloc checks it).
   UpdateOutcome observe(const Eigen::Ref<const Eigen::VectorXd>& X,
                         const Eigen::Ref<const Eigen::VectorXd>& u_a, double cost,
                         const Eigen::Ref<const Eigen::VectorXd>& X_next);
@@ -88,6 +89,9 @@ class QLearner {
  private:
   bool derive_gain();
   UpdateOutcome solve();
+  /// h_ = the basic least-squares solution of qr_ for rhs_ (overwritten): what
+  /// ColPivHouseholderQR::solve computes, in the same order, without its temporary.
+  void solve_least_squares();
 
   LearnerOptions options_;
   Eigen::Index nx_, ma_, d_, nf_, nc_, rows_;  // nc_ = nf_ (+1 with the constant feature)
@@ -103,6 +107,11 @@ class QLearner {
   Eigen::VectorXd scale_, h_;
   Eigen::MatrixXd H_candidate_;
   Eigen::VectorXd h_prev_, rhs_;
+  Eigen::VectorXd HZn_;           ///< H Z' (per step)
+  Eigen::MatrixXd null_;          ///< nc x nc: null-space basis of a rank-deficient regressor
+  Eigen::FullPivLU<Eigen::MatrixXd> lu_;  ///< of H_uu (m_a x m_a)
+  Eigen::LLT<Eigen::MatrixXd> llt_;       ///< of the candidate's H_uu
+  Eigen::MatrixXd gain_rhs_;      ///< m_a x nx: the LU solve for K
   std::vector<bool> policy_feature_;  ///< feature involves an agent input
 };
 

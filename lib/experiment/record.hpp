@@ -61,6 +61,8 @@ struct StageRecord {
   std::vector<double> sysid_t, sysid_coverage;
   RowMatrix sysid_estimate, sysid_bound;
   std::int64_t sysid_rows{0};
+  /// One per attempted kernel update. run_stage sizes one entry per epoch that can end in the
+  /// stage before its loop (so recording an update does not allocate) and trims the rest after.
   std::vector<KernelUpdate> updates;
   Eigen::MatrixXd optimum_H, optimum_K;  ///< empty if the DARE failed
   Eigen::MatrixXd supervisor_K;          ///< m_s x (n+p)

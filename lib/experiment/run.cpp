@@ -1,5 +1,7 @@
 #include "experiment/run.hpp"
 
+#include <algorithm>
+
 namespace scl::experiment {
 
 RunRecord run(const RunSpec& spec, const std::string& scl_version, const RunOptions& options) {
@@ -21,7 +23,7 @@ RunRecord run(const RunSpec& spec, const std::string& scl_version, const RunOpti
       ctx.progress = [&options, stage](std::int64_t done, std::int64_t total) {
         options.progress(stage, done, total);
       };
-      ctx.progress_every = 2000;
+      ctx.progress_every = std::max<std::int64_t>(1, options.progress_every);
     }
     StageRecord rec = run_stage(spec.stages[i], ctx);
     carry.H = rec.final_H;

@@ -14,6 +14,7 @@ struct RunOptions {
   const std::atomic<bool>* stop{nullptr};
   /// (stage index, steps done, steps total, simulated seconds per step)
   std::function<void(int, std::int64_t, std::int64_t)> progress;
+  std::int64_t progress_every{2000};  ///< steps between progress calls
   /// Called after each stage completes (for the per-stage summary line).
   std::function<void(int, const StageRecord&)> on_stage;
 };

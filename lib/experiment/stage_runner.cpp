@@ -350,11 +350,23 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
   rec.sysid_bound.resize(sysid_capacity, nparams);
   rec.sysid_t.reserve(static_cast<std::size_t>(sysid_capacity));
   rec.sysid_coverage.reserve(static_cast<std::size_t>(sysid_capacity));
-  rec.updates.reserve(static_cast<std::size_t>(total / learner.epoch_length() + 1));
+  // One entry per epoch that can end in this stage (an epoch ends every epoch_length()
+  // observations, one per step), sized now: recording an update copies into it and does not
+  // allocate. Trimmed to the attempted updates after the loop.
+  const std::size_t update_capacity =
+      learning ? static_cast<std::size_t>(total / learner.epoch_length()) : 0;
+  {
+    KernelUpdate sized;
+    sized.H.resize(nx + ma, nx + ma);
+    sized.K.resize(ma, nx);
+    rec.updates.assign(update_capacity, sized);
+  }
+  std::size_t update_count = 0;
 
   plant::Plant plant(model);
   // Workspace, sized once: the step loop below does not allocate.
   Eigen::VectorXd x0(n), y(nx), y_next(nx), r(p), r_next(p), u(m), e(m), u_a(ma), Ky(ma);
+  Eigen::VectorXd Q1y(nx), Ru_a(ma);
   Eigen::VectorXd err(static_cast<Eigen::Index>(spec.task.errors.size()));
   Eigen::VectorXd sq_err = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(tracking_rows.size()));
   Eigen::MatrixXd K_full = agent::full_gain(task, learner.K(), rec.supervisor_K);
@@ -364,8 +376,12 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
   const auto& agent_in = task.agent_inputs;
   const auto& sup_in = task.supervisor_inputs;
 
+  agent::ClosedLoopRadius radius_of(task);
+
+  // After an attempted update, with K_full already the full gain of the kernel kept.
   auto record_update = [&](double t, const agent::UpdateOutcome& o) {
-    KernelUpdate up;
+    if (update_count == rec.updates.size()) rec.updates.emplace_back();  // not reached: see above
+    KernelUpdate& up = rec.updates[update_count++];
     up.t = t;
     up.status = static_cast<int>(o.status);
     up.condition = o.condition;
@@ -373,7 +389,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
     up.H = learner.H();
     up.K = learner.K();
     up.gain_error = optimum.ok() ? gain_error(learner.K(), optimum.K) : std::numeric_limits<double>::quiet_NaN();
-    up.closed_loop_radius = agent::closed_loop_radius(task, agent::full_gain(task, learner.K(), rec.supervisor_K));
+    up.closed_loop_radius = radius_of(K_full);
     if (o.updated()) {
       ++rec.metrics.updates_accepted;
     } else {
@@ -382,7 +398,6 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
         ctx.log->debug("stage {} t={:.2f}: epoch rejected: {} (condition {:.3g}); kernel kept",
                        ctx.stage_index, t, agent::to_string(o.status), o.condition);
     }
-    rec.updates.push_back(std::move(up));
   };
 
   std::int64_t k = 0, rmse_steps = 0;
@@ -390,7 +405,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
   for (int ep = 0; ep < spec.episodes && !stopped; ++ep) {
     sampler.sample(init_rng, x0);
     plant.reset(x0);
-    r = reference.initial_state(phase_rng);
+    reference.initial_state(phase_rng, r);
     noise.apply(plant.state(), y.head(n));
     y.tail(p) = r;
     for (std::int64_t s = 0; s < per_episode; ++s, ++k) {
@@ -419,7 +434,9 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
         rec.sss_upper.row(k) = sherpa->safe_set().upper().transpose();
       }
       for (Eigen::Index i = 0; i < ma; ++i) u_a(i) = u(agent_in[static_cast<std::size_t>(i)]);
-      const double cost = y.dot(Q1 * y) + u_a.dot(R * u_a);
+      Q1y.noalias() = Q1 * y;
+      Ru_a.noalias() = R * u_a;
+      const double cost = y.dot(Q1y) + u_a.dot(Ru_a);
 
       rec.t(k) = static_cast<double>(s) * spec.dt;
       rec.episode(k) = ep;
@@ -489,8 +506,8 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
 
       const auto outcome = learner.observe(y, u_a, cost, y_next);
       if (outcome.attempted()) {
+        if (outcome.updated()) agent::full_gain(task, learner.K(), rec.supervisor_K, K_full);
         record_update(static_cast<double>(s + 1) * spec.dt, outcome);
-        if (outcome.updated()) K_full = agent::full_gain(task, learner.K(), rec.supervisor_K);
       }
       y.swap(y_next);
 
@@ -506,6 +523,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
     }
   }
   rec.steps = k;
+  rec.updates.resize(update_count);
 
   // Metrics (SPEC §4, §9).
   StageMetrics& mt = rec.metrics;

@@ -22,6 +22,12 @@ Reference::Reference(const ReferenceParams& p, double dt) : params_(p) {
 
 Eigen::VectorXd Reference::initial_state(Rng& rng) const {
   Eigen::VectorXd r(p());
+  initial_state(rng, r);
+  return r;
+}
+
+void Reference::initial_state(Rng& rng, Eigen::Ref<Eigen::VectorXd> r) const {
+  if (r.size() != p()) throw std::invalid_argument("Reference::initial_state: r has the wrong size");
   for (std::size_t i = 0; i < params_.sinusoids.size(); ++i) {
     const Sinusoid& si = params_.sinusoids[i];
     const double phase =
@@ -29,7 +35,6 @@ Eigen::VectorXd Reference::initial_state(Rng& rng) const {
     r(2 * i) = si.amplitude * std::sin(phase);
     r(2 * i + 1) = si.amplitude * si.omega * std::cos(phase);
   }
-  return r;
 }
 
 }  // namespace scl::signal

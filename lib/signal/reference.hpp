@@ -31,6 +31,8 @@ class Reference {
   const std::vector<std::string>& names() const { return names_; }
   /// Initial oscillator state with phases drawn from `rng` (fixed phases use no randomness).
   Eigen::VectorXd initial_state(Rng& rng) const;
+  /// The same into `r` (size p()); does not allocate.
+  void initial_state(Rng& rng, Eigen::Ref<Eigen::VectorXd> r) const;
 
  private:
   ReferenceParams params_;
