@@ -31,5 +31,9 @@ foreach(dir ${SCL_TEST_MODULES})
   endif()
 endforeach()
 
+# The hot loops under EIGEN_RUNTIME_NO_MALLOC and an operator-new counter (every build type;
+# needs every module's library target, so not part of SCL_TEST_MODULES).
+add_subdirectory(no_malloc)
+
 # The plotting scripts (Python, /usr/bin/python3), checked on small generated results.
 add_subdirectory(scripts)
