@@ -53,7 +53,7 @@ void add_merge_command(CLI::App& app, Globals& globals) {
     io::write_summary_csv(table, (fs::path(*out) / "summary.csv").string());
     io::write_summary_hdf5(table, (fs::path(*out) / "summary.h5").string());
     if (!globals.quiet)
-      fmt::print(stderr, "scl merge: {} rows read, {} unique (config, seed, stage); wrote {}/summary.csv and summary.h5\n",
+      eprint("scl merge: {} rows read, {} unique (config, seed, stage); wrote {}/summary.csv and summary.h5\n",
                  read, table.size(), *out);
     globals.exit_code = kOk;
   });

@@ -37,15 +37,15 @@ int run_command(const RunArgs& args, const Globals& globals) {
   };
   opts.on_stage = [&](int i, const experiment::StageRecord& rec) {
     progress.finish();
-    if (!globals.quiet) fmt::print(stderr, "{}\n", stage_summary(i, rec));
+    if (!globals.quiet) eprint("{}\n", stage_summary(i, rec));
   };
   const experiment::RunRecord record = experiment::run(spec, kVersion, opts);
   io::write_hdf5(record, out);
   if (!record.complete) {
-    fmt::print(stderr, "scl: interrupted; partial result (marked incomplete) written to {}\n", out);
+    eprint("scl: interrupted; partial result (marked incomplete) written to {}\n", out);
     return kInterrupted;
   }
-  if (!globals.quiet) fmt::print(stderr, "scl: wrote {}\n", out);
+  if (!globals.quiet) eprint("scl: wrote {}\n", out);
   return kOk;
 }
 

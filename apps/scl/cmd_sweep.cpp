@@ -12,6 +12,7 @@
 #include <fstream>
 #include <mutex>
 #include <sstream>
+#include <system_error>
 #include <thread>
 
 #include "commands.hpp"
@@ -148,7 +149,8 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
       RunRow& row = rows[static_cast<std::size_t>(i)];
       row.seed = args.first_seed + static_cast<std::uint64_t>(first + i);
       const auto file = dir / fmt::format("{}-seed{}.h5", base.name, row.seed);
-      if (args.resume && std::filesystem::exists(file)) {
+      std::error_code exists_error;
+      if (args.resume && std::filesystem::exists(file, exists_error)) {
         try {
           const io::RunSummary done = io::read_summary(file.string());
           if (done.complete && done.seed == row.seed) {
@@ -186,7 +188,7 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
       } catch (const std::exception& e) {
         row.error = e.what();
         std::lock_guard<std::mutex> lock(print_mutex);
-        fmt::print(stderr, "\nscl sweep: run seed {} failed: {}\n", row.seed, e.what());
+        eprint("\nscl sweep: run seed {} failed: {}\n", row.seed, e.what());
         ++failed_count;
       }
       const int d = ++done_count;
@@ -194,14 +196,14 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
         std::lock_guard<std::mutex> lock(print_mutex);
         const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         const double eta = d > resumed ? elapsed / (d - resumed) * (count - d) : 0.0;
-        fmt::print(stderr, "\r  {}/{} runs, {} failed, ETA {:.0f} s   ", d, count, failed_count.load(), eta);
+        eprint("\r  {}/{} runs, {} failed, ETA {:.0f} s   ", d, count, failed_count.load(), eta);
       }
     }
   };
   std::vector<std::thread> pool;
   for (int j = 0; j < jobs; ++j) pool.emplace_back(worker);
   for (auto& t : pool) t.join();
-  if (!globals.quiet && isatty(2)) fmt::print(stderr, "\n");
+  if (!globals.quiet && isatty(2)) eprint("\n");
 
   // summary.csv: complete or absent, like every result file.
   const auto summary = dir / "summary.csv";
@@ -223,7 +225,7 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
       stab += row.stages.back().stabilising ? 1 : 0;
     }
   if (!globals.quiet)
-    fmt::print(stderr, "scl sweep: {} runs ({} resumed, {} failed), stabilising after the last stage: {}/{}; wrote {}\n",
+    eprint("scl sweep: {} runs ({} resumed, {} failed), stabilising after the last stage: {}/{}; wrote {}\n",
                count, resumed.load(), failures, stab, complete, summary.string());
   if (stop_flag().load()) return kInterrupted;
   return failures > 0 ? kRunFailure : kOk;

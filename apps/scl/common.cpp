@@ -81,7 +81,7 @@ void Progress::update(int stage, std::int64_t done, std::int64_t total, double d
   const int filled = static_cast<int>(frac * width);
   const double elapsed = now_seconds() - start_;
   const double rate = elapsed > 0 ? static_cast<double>(done) * dt / elapsed : 0.0;
-  fmt::print(stderr, "\r  stage {} [{}{}] {:5.1f}% t={:.1f}s {:.0f} sim-s/s", stage,
+  eprint("\r  stage {} [{}{}] {:5.1f}% t={:.1f}s {:.0f} sim-s/s", stage,
              std::string(static_cast<std::size_t>(filled), '#'),
              std::string(static_cast<std::size_t>(width - filled), ' '), 100.0 * frac,
              static_cast<double>(done) * dt, rate);
@@ -89,7 +89,7 @@ void Progress::update(int stage, std::int64_t done, std::int64_t total, double d
 }
 
 void Progress::finish() {
-  if (enabled_ && drawn_) fmt::print(stderr, "\r\033[K");
+  if (enabled_ && drawn_) eprint("\r\033[K");
   drawn_ = false;
   start_ = now_seconds();
 }

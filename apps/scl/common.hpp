@@ -1,7 +1,10 @@
 #pragma once
 // Shared by the subcommands: loading a config (file or built-in), output naming, summaries.
+#include <fmt/format.h>
+
 #include <atomic>
 #include <cstdint>
+#include <cstdio>
 #include <optional>
 #include <string>
 #include <vector>
@@ -24,6 +27,18 @@ std::string default_output_path(const experiment::RunSpec& spec);
 
 /// One line per stage on stderr.
 std::string stage_summary(int index, const experiment::StageRecord& rec);
+
+/// Diagnostics on stderr that never throw. fmt::print throws when the write fails (stderr on a
+/// full disk, say), which would end a sweep's worker thread in std::terminate or replace the
+/// error being reported; a lost diagnostic is the lesser evil.
+template <class... Args>
+void eprint(fmt::format_string<Args...> format, Args&&... args) noexcept {
+  try {
+    const std::string text = fmt::format(format, std::forward<Args>(args)...);
+    (void)!std::fwrite(text.data(), 1, text.size(), stderr);
+  } catch (...) {
+  }
+}
 
 /// Set by SIGINT/SIGTERM; the runner polls it.
 std::atomic<bool>& stop_flag();

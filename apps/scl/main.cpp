@@ -5,6 +5,7 @@
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <csignal>
 
 #include "commands.hpp"
 #include "common.hpp"
@@ -12,6 +13,9 @@
 #include "scl/version.hpp"
 
 int main(int argc, char** argv) {
+  // A file size limit (ulimit -f) makes write(2) fail with EFBIG, reported like a full disk,
+  // instead of killing the process with SIGXFSZ.
+  std::signal(SIGXFSZ, SIG_IGN);
   CLI::App app{"scl: safe curriculum learning of tracking controllers for unknown linear systems.\n"
                "Without a subcommand, runs the default experiment."};
   app.set_version_flag("--version", std::string("scl ") + scl::kVersion);
@@ -36,10 +40,10 @@ int main(int argc, char** argv) {
     const int code = app.exit(e);
     return code == 0 ? 0 : scl::app::kBadInput;
   } catch (const scl::InputError& e) {
-    fmt::print(stderr, "scl: error: {}\n", e.what());
+    scl::app::eprint("scl: error: {}\n", e.what());
     return scl::app::kBadInput;
   } catch (const std::exception& e) {
-    fmt::print(stderr, "scl: run failed: {}\n", e.what());
+    scl::app::eprint("scl: run failed: {}\n", e.what());
     return scl::app::kRunFailure;
   }
   return globals.exit_code;

@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <filesystem>
@@ -12,6 +13,7 @@
 #include <system_error>
 
 #include "common/error.hpp"
+#include "io/atomic_file.hpp"
 #include "io/hdf5_handle.hpp"
 
 namespace scl::io {
@@ -336,22 +338,58 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
   }
 }
 
-/// Writes the whole file at `file_path`; every handle is closed when this returns or throws.
-/// Creates the file; `created` is set once it exists, so that only a file of ours is removed.
-Handle create_file(const std::string& file_path, bool& created) {
+// The file is built in memory (the core driver without a backing store) and written out by
+// write_file_atomically: libhdf5 itself never does file I/O here. A full disk, an exceeded file
+// size limit or a vanished directory is then an error of ours (open, write, close or rename with
+// its errno), never a failed H5Dclose/H5Fclose. libhdf5 1.10 cannot recover from those: the
+// half-destroyed file stays in its ID table and H5_term_library crashes at exit (HDFFV-11052,
+// fixed in 1.14), so a full disk used to end in a segmentation fault after the error message.
+
+/// Bytes of the datasets of `run`, to size the in-memory image in one step.
+std::size_t data_bytes(const RunRecord& run) {
+  std::size_t bytes = 0;
+  for (const StageRecord& s : run.stages) {
+    const auto rows = static_cast<std::size_t>(std::max<std::int64_t>(s.steps, 0));
+    const auto cols = static_cast<std::size_t>(s.x.cols() + s.x_meas.cols() + s.r.cols() +
+                                               s.u.cols() + s.u_agent.cols() +
+                                               s.sss_lower.cols() + s.sss_upper.cols());
+    bytes += rows * (8 * (cols + 2) + 4 * 4 + 1);
+    for (const auto& u : s.updates) bytes += 8 * static_cast<std::size_t>(u.H.size() + u.K.size() + 8);
+    bytes += 8 * static_cast<std::size_t>(s.sysid_rows) *
+             (2 * static_cast<std::size_t>(s.sysid_estimate.cols()) + 2);
+  }
+  return bytes;
+}
+
+/// Creates the file in memory; `increment` is the image's growth step.
+Handle create_file(const std::string& name, std::size_t increment) {
   Handle fcpl = checked(H5Pcreate(H5P_FILE_CREATE), H5Pclose, "create file creation property list");
   check(H5Pset_obj_track_times(fcpl.get(), false), "disable root group timestamps");
   Handle fapl = checked(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "create file access property list");
   check(H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG), "set file close degree");
-  Handle file = checked(H5Fcreate(file_path.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()),
-                        H5Fclose, "create file");
-  created = true;
-  return file;
+  constexpr std::size_t kMiB = std::size_t{1} << 20;
+  increment = std::max(kMiB, (increment + kMiB - 1) / kMiB * kMiB);
+  check(H5Pset_fapl_core(fapl.get(), increment, /*backing_store=*/false), "set in-memory file driver");
+  return checked(H5Fcreate(name.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose,
+                 "create file");
 }
 
-void write_file(const RunRecord& run, const std::string& file_path, bool& created) {
+/// The image of the finished file; closes it. Without the explicit flush libhdf5 1.10.8 returns
+/// an image whose superblock still has the end-of-file address of before the last objects (not
+/// readable); after it, the image equals the file a close would leave.
+std::vector<unsigned char> take_image(Handle& file) {
+  check(H5Fflush(file.get(), H5F_SCOPE_GLOBAL), "flush file");
+  const ssize_t size = H5Fget_file_image(file.get(), nullptr, 0);
+  if (size < 0) detail::fail("get file image size");
+  std::vector<unsigned char> image(static_cast<std::size_t>(size));
+  if (H5Fget_file_image(file.get(), image.data(), image.size()) != size) detail::fail("get file image");
+  check(file.close(), "close file");
+  return image;
+}
+
+std::vector<unsigned char> build_file(const RunRecord& run, const std::string& name) {
   const Writer w;
-  Handle file = create_file(file_path, created);
+  Handle file = create_file(name, data_bytes(run) + (std::size_t{64} << 10) * (run.stages.size() + 1));
   {
     const Group root{checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"),
                      "/"};
@@ -364,14 +402,13 @@ void write_file(const RunRecord& run, const std::string& file_path, bool& create
     const Group stages = w.group(root, "stages");
     for (std::size_t i = 0; i < run.stages.size(); ++i) write_stage(w, stages, i, run.stages[i]);
   }
-  // Closing flushes; a full disk shows up here.
-  check(file.close(), "close file");
+  return take_image(file);
 }
 
-
-void write_summary_file(const std::vector<SummaryRow>& rows, const std::string& file_path, bool& created) {
+std::vector<unsigned char> build_summary_file(const std::vector<SummaryRow>& rows,
+                                              const std::string& name) {
   const Writer w;
-  Handle file = create_file(file_path, created);
+  Handle file = create_file(name, rows.size() * 80);
   {
     const Group root{checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"), "/"};
     const auto n = static_cast<hsize_t>(rows.size());
@@ -401,40 +438,22 @@ void write_summary_file(const std::vector<SummaryRow>& rows, const std::string& 
     w.dataset(root, "interventions", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, interventions.data());
     w.attr(root, "config_per_row", config);
   }
-  check(file.close(), "close file");
+  return take_image(file);
 }
 
-/// Runs `write(tmp, created)` into a temporary next to `path` and renames it into place; on
-/// failure no file is left at `path` (an existing one is untouched).
-template <class Write>
-void write_atomically(const std::string& path, Write&& write) {
-  const std::string tmp = fmt::format("{}.tmp.{}", path, ::getpid());
-  // Remove only what this call made: a failed H5Fcreate may leave a partial file behind, but
-  // something already at `tmp` (not a file HDF5 can truncate, say) is not ours.
-  std::error_code ec;
-  const bool existed = std::filesystem::exists(tmp, ec);
-  bool created = false;
-  const auto clean_up = [&] {
-    if (created || !existed) std::remove(tmp.c_str());
-  };
+/// Builds the image with `build(name)` and writes it atomically to `path`.
+template <class Build>
+void write_atomically(const std::string& path, Build&& build) {
   // Held through the rename, so two writers of one path (same temporary) cannot interleave.
   const std::lock_guard<std::mutex> lock(detail::library_mutex());
+  std::vector<unsigned char> image;
   try {
     const detail::SilenceErrors silence;
-    write(tmp, created);
+    image = build(path);
   } catch (const detail::Hdf5Error& e) {
-    clean_up();
     throw RunError(fmt::format("{}: cannot write result: {}", path, e.what()));
-  } catch (...) {
-    clean_up();
-    throw;
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    const int err = errno;
-    std::remove(tmp.c_str());
-    throw RunError(
-        fmt::format("{}: cannot write result: rename from {}: {}", path, tmp, error_text(err)));
-  }
+  detail::write_file_atomically(path, image.data(), image.size(), "result");
 }
 
 }  // namespace
@@ -443,11 +462,11 @@ void write_hdf5(const RunRecord& run, const std::string& path) {
   require(run.stages.size() <= static_cast<std::size_t>(std::numeric_limits<int>::max()), path,
           "too many stages");
   for (std::size_t i = 0; i < run.stages.size(); ++i) validate_stage(run.stages[i], i, path);
-  write_atomically(path, [&](const std::string& tmp, bool& created) { write_file(run, tmp, created); });
+  write_atomically(path, [&](const std::string& name) { return build_file(run, name); });
 }
 
 void write_summary_hdf5(const std::vector<SummaryRow>& rows, const std::string& path) {
-  write_atomically(path, [&](const std::string& tmp, bool& created) { write_summary_file(rows, tmp, created); });
+  write_atomically(path, [&](const std::string& name) { return build_summary_file(rows, name); });
 }
 
 void ensure_writable(const std::string& path) {

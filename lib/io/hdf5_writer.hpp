@@ -12,9 +12,11 @@
 
 namespace scl::io {
 
-/// Writes `run` to `path` atomically: into "<path>.tmp.<pid>" in the same directory, then
-/// rename(2). On any failure the temporary is removed and no new file appears at `path` (an
-/// existing file there is left untouched).
+/// Writes `run` to `path` atomically: the file is built in memory by libhdf5 (core driver, no
+/// backing store), written with write(2) into "<path>.tmp.<pid>" in the same directory, closed
+/// and renamed into place. On any failure (a full disk, a file size limit, a vanished directory)
+/// the temporary is removed and no new file appears at `path` (an existing file there is left
+/// untouched); libhdf5 never sees the I/O error, which 1.10 cannot recover from (see the .cpp).
 ///
 /// Layout. Root attributes: `scl_version`, `seed` (uint64), `config` (resolved YAML),
 /// `config_name`, `complete` (int 0/1), `stage_count` (int). Group `/stages/<i>` with attributes
@@ -32,9 +34,10 @@ namespace scl::io {
 ///
 /// An empty `safety_mode` is written as `steps` entries of -1 (no safety filter).
 /// Thread-safe: calls from several threads (to different paths) are serialised inside lib/io.
-/// @throws scl::RunError "<path>: cannot write result: <what>: <HDF5 reason>" on an I/O failure,
-///   or "<path>: inconsistent record: <rule>" when the record's sizes contradict each other
-///   (checked before any file is created).
+/// @throws scl::RunError "<path>: cannot write result: <step> <file>: <strerror>" on an I/O
+///   failure (step create, write, close or rename), "<path>: cannot write result: <what>: <HDF5
+///   reason>" if libhdf5 fails to build the file, or "<path>: inconsistent record: <rule>" when
+///   the record's sizes contradict each other (checked before anything is written).
 void write_hdf5(const experiment::RunRecord& run, const std::string& path);
 
 /// Creates the parent directories of `path` if needed and checks that a file can be created

@@ -1,35 +1,22 @@
 #include "io/summary_table.hpp"
 
 #include <fmt/format.h>
-#include <unistd.h>
-
-#include <cstdio>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 
 #include "common/error.hpp"
+#include "io/atomic_file.hpp"
 
 namespace scl::io {
 
 void write_summary_csv(const std::vector<SummaryRow>& rows, const std::string& path) {
-  const std::string tmp = fmt::format("{}.tmp.{}", path, ::getpid());
-  {
-    std::ofstream csv(tmp);
-    csv << kSummaryHeader << "\n";
-    for (const auto& r : rows)
-      csv << fmt::format("{},{},{},{:.10g},{},{:.10g},{:.6f},{},{}\n", r.seed, r.stage, r.stabilising ? 1 : 0,
-                         r.gain_error, r.fss_entries, r.tracking_rmse, r.wall_seconds, r.interventions,
-                         r.config);
-    csv.flush();
-    if (!csv.good()) {
-      std::remove(tmp.c_str());
-      throw RunError(path + ": cannot write summary");
-    }
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw RunError(path + ": cannot write summary (rename failed)");
-  }
+  std::string text = std::string(kSummaryHeader) + "\n";
+  for (const auto& r : rows)
+    fmt::format_to(std::back_inserter(text), "{},{},{},{:.10g},{},{:.10g},{:.6f},{},{}\n", r.seed,
+                   r.stage, r.stabilising ? 1 : 0, r.gain_error, r.fss_entries, r.tracking_rmse,
+                   r.wall_seconds, r.interventions, r.config);
+  detail::write_file_atomically(path, text.data(), text.size(), "summary");
 }
 
 std::vector<SummaryRow> read_summary_csv(const std::string& path) {
