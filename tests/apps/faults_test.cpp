@@ -1,14 +1,20 @@
 // Faults a long or hostile run meets: interruption, a vanished output directory, numerical
 // trouble. Each must end in a reported error or a valid (possibly partial) file, never a crash.
 #include <signal.h>
+#include <sys/mount.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <catch2/catch.hpp>
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <functional>
 #include <filesystem>
 #include <fstream>
+#include <set>
+#include <sstream>
 #include <string>
 #include <thread>
 
@@ -48,6 +54,63 @@ int run_and_signal(const std::vector<std::string>& args, int sig, std::chrono::m
   int status = 0;
   waitpid(pid, &status, 0);
   return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+/// Runs scl with `args` to completion, stderr appended to `log`; `child` runs in the child
+/// before exec (e.g. setrlimit). Returns the exit code, or 128 + the signal that ended it.
+int spawn(const std::vector<std::string>& args, const fs::path& log,
+          const std::function<void()>& child = {}) {
+  const pid_t pid = fork();
+  REQUIRE(pid >= 0);
+  if (pid == 0) {
+    FILE* f = std::freopen(log.c_str(), "a", stderr);
+    (void)f;
+    if (child) child();
+    std::vector<char*> argv;
+    std::string bin = SCL_BINARY;
+    argv.push_back(bin.data());
+    std::vector<std::string> copy = args;
+    for (auto& a : copy) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    execv(bin.c_str(), argv.data());
+    _exit(127);
+  }
+  int status = 0;
+  waitpid(pid, &status, 0);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+/// The child's RLIMIT_FSIZE: writes beyond `bytes` fail as on a full disk. SIGXFSZ keeps its
+/// default action (terminate): scl must ignore it itself.
+std::function<void()> file_size_limit(rlim_t bytes) {
+  return [bytes] {
+    const rlimit limit{bytes, bytes};
+    if (setrlimit(RLIMIT_FSIZE, &limit) != 0) _exit(126);
+  };
+}
+
+/// Names in `dir` (not recursive).
+std::set<std::string> entries(const fs::path& dir) {
+  std::set<std::string> out;
+  for (const auto& e : fs::directory_iterator(dir)) out.insert(e.path().filename().string());
+  return out;
+}
+
+bool has_temporary(const fs::path& dir) {
+  for (const auto& name : entries(dir))
+    if (name.find(".tmp.") != std::string::npos) return true;
+  return false;
+}
+
+/// Seeds listed in a summary.csv.
+std::set<std::string> summary_seeds(const fs::path& csv) {
+  std::ifstream in(csv);
+  std::set<std::string> seeds;
+  std::string line;
+  std::getline(in, line);  // header
+  while (std::getline(in, line))
+    if (!line.empty()) seeds.insert(line.substr(0, line.find(',')));
+  return seeds;
 }
 
 std::string read(const fs::path& p) {
@@ -148,5 +211,146 @@ TEST_CASE("numerical faults are reported and the run ends cleanly", "[apps][faul
     INFO(log);
     CHECK((code == 0 || code == 1 || code == 2));
     CHECK((log.find("stage 0") != std::string::npos || log.find("error") != std::string::npos));
+  }
+}
+
+// A full disk (issue 7): the run reports an error naming the file and exits 1 (a run failure:
+// the output directory was writable when the run started), leaves no result and no temporary,
+// and keeps a previous result at that path; a sweep records the runs that could not be written
+// as failed and exits 1. Never a crash, also when stderr itself is on the full disk.
+//
+// Two ways to fill the disk: RLIMIT_FSIZE (any user; write(2) fails with EFBIG, as scl ignores
+// SIGXFSZ) and, as root where mount(2) is permitted, a 256 KiB tmpfs (ENOSPC).
+
+const std::string kOneMassConfig = kSource + "/configs/msd/one_mass.yaml";  // ~540 KB result
+// ~40 KB per result file.
+const std::vector<std::string> kSmallSweep = {"sweep", kOneMassConfig, "--set", "stages[0].duration=1"};
+
+TEST_CASE("a full disk (file size limit) is an error, not a crash", "[apps][faults]") {
+  const auto dir = temp_dir("fsize");
+  constexpr rlim_t kLimit = 16 * 1024;
+
+  SECTION("scl run: exit 1, the file named, nothing written, the previous result kept") {
+    const auto out = dir / "r.h5";
+    std::ofstream(out) << "previous result";
+    const int code = spawn({"run", kOneMassConfig, "--out", out.string()}, dir / "log",
+                           file_size_limit(kLimit));
+    const std::string log = read(dir / "log");
+    INFO(log);
+    CHECK(code == 1);
+    CHECK(log.find("scl: run failed: " + out.string() + ": cannot write result") != std::string::npos);
+    CHECK(log.find("File too large") != std::string::npos);
+    CHECK(read(out) == "previous result");
+    CHECK_FALSE(has_temporary(dir));
+  }
+
+  SECTION("scl sweep: every run that cannot be written is reported failed, exit 1") {
+    const auto out = dir / "sweep";
+    auto args = kSmallSweep;
+    for (const char* a : {"--runs", "3", "--jobs", "2", "--out"}) args.push_back(a);
+    args.push_back(out.string());
+    const int code = spawn(args, dir / "log", file_size_limit(kLimit));
+    const std::string log = read(dir / "log");
+    INFO(log);
+    CHECK(code == 1);
+    for (int seed = 1; seed <= 3; ++seed)
+      CHECK(log.find("run seed " + std::to_string(seed) + " failed: " + (out / "one_mass-seed").string() +
+                     std::to_string(seed) + ".h5: cannot write result") != std::string::npos);
+    CHECK(log.find("3 failed") != std::string::npos);
+    // summary.csv (small) was written, without the failed runs.
+    CHECK(entries(out) == std::set<std::string>{"summary.csv"});
+    CHECK(summary_seeds(out / "summary.csv").empty());
+  }
+
+  SECTION("stderr on the full disk too: still exit 1") {
+    // The log already holds kLimit bytes, so every diagnostic fails to be written.
+    const auto log = dir / "full-log";
+    std::ofstream(log) << std::string(kLimit, '.');
+    for (const std::string cmd : {"run", "sweep"}) {
+      std::vector<std::string> args;
+      if (cmd == "run") {
+        args = {"run", kOneMassConfig, "--out", (dir / "r.h5").string()};
+      } else {
+        args = kSmallSweep;
+        for (const char* a : {"--runs", "2", "--jobs", "2", "--out"}) args.push_back(a);
+        args.push_back((dir / "sweep2").string());
+      }
+      INFO(cmd);
+      CHECK(spawn(args, log, file_size_limit(kLimit)) == 1);
+    }
+    CHECK(fs::file_size(log) == kLimit);
+    CHECK_FALSE(fs::exists(dir / "r.h5"));
+    CHECK_FALSE(has_temporary(dir));
+    CHECK_FALSE(has_temporary(dir / "sweep2"));
+  }
+}
+
+TEST_CASE("a full disk (a full tmpfs) is an error, not a crash", "[apps][faults]") {
+  const auto dir = temp_dir("tmpfs");
+  const auto disk = dir / "disk";
+  fs::create_directories(disk);
+  if (mount("tmpfs", disk.c_str(), "tmpfs", MS_NOSUID | MS_NODEV, "size=256k,mode=0755") != 0) {
+    const int err = errno;
+    WARN("skipped: cannot mount a tmpfs to fill (" << std::strerror(err)
+                                                    << "); needs root and mount(2) permission. The "
+                                                       "file size limit test covers the same paths.");
+    return;
+  }
+  struct Unmount {
+    fs::path path;
+    ~Unmount() { umount2(path.c_str(), MNT_DETACH); }
+  } unmount{disk};
+
+  SECTION("scl run: exit 1, the file named, nothing left on the disk") {
+    const auto out = disk / "r.h5";
+    const int code = spawn({"run", kOneMassConfig, "--out", out.string()}, dir / "log");
+    const std::string log = read(dir / "log");
+    INFO(log);
+    CHECK(code == 1);
+    CHECK(log.find("scl: run failed: " + out.string() + ": cannot write result") != std::string::npos);
+    CHECK(log.find("No space left on device") != std::string::npos);
+    CHECK(entries(disk).empty());
+  }
+
+  SECTION("scl sweep that fills the disk: complete files for the runs written, the rest failed") {
+    const auto out = disk / "sweep";
+    auto args = kSmallSweep;
+    for (const char* a : {"--runs", "10", "--jobs", "1", "--out"}) args.push_back(a);
+    args.push_back(out.string());
+    const int code = spawn(args, dir / "log");
+    const std::string log = read(dir / "log");
+    INFO(log);
+    CHECK(code == 1);
+    CHECK(log.find("No space left on device") != std::string::npos);
+    CHECK_FALSE(has_temporary(out));
+    std::set<std::string> written;
+    for (const auto& name : entries(out)) {
+      if (name == "summary.csv") continue;
+      REQUIRE(name.rfind("one_mass-seed", 0) == 0);
+      written.insert(name.substr(13, name.size() - 13 - 3));
+      INFO(name);
+      CHECK(h5attr(out / name, "f.attrs['complete'] == 1 and f['stages/0/x'].shape[0] == 100") == 0);
+    }
+    CHECK(written.size() >= 1);
+    CHECK(written.size() < 10);
+    int failed = 0;
+    for (std::size_t pos = 0; (pos = log.find("failed: ", pos)) != std::string::npos; ++pos) ++failed;
+    if (fs::exists(out / "summary.csv")) {
+      CHECK(summary_seeds(out / "summary.csv") == written);  // the failed runs are left out
+      CHECK(failed == 10 - static_cast<int>(written.size()));
+    } else {  // the disk was too full even for the summary: that is reported too
+      CHECK(log.find((out / "summary.csv").string() + ": cannot write summary") != std::string::npos);
+    }
+  }
+
+  SECTION("stderr on the full disk too: still exit 1") {
+    std::ofstream(disk / "fill") << std::string(256 * 1024, '.');  // fills what is left
+    auto args = kSmallSweep;
+    for (const char* a : {"--runs", "2", "--jobs", "2", "--out"}) args.push_back(a);
+    args.push_back((disk / "sweep").string());
+    CHECK(spawn(args, disk / "log") == 1);
+    CHECK(spawn({"run", kOneMassConfig, "--out", (disk / "r.h5").string()}, disk / "log") == 1);
+    CHECK_FALSE(fs::exists(disk / "r.h5"));
+    CHECK_FALSE(has_temporary(disk));
   }
 }
