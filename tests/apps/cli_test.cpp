@@ -4,7 +4,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <catch2/catch.hpp>
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -156,6 +158,35 @@ TEST_CASE("bad input exits 2, names the place, and writes no result", "[apps]") 
 
   CHECK(run("run " + kOneMass + " --set stages[0].dt=-1 --out " + out.string()).code == 2);
   CHECK_FALSE(fs::exists(out));
+}
+
+TEST_CASE("every config of tests/data/bad: scl run exits 2 within a second, no result", "[apps]") {
+  // End to end what tests/config/bad_configs_test.cpp checks in the loader: the whole process,
+  // start-up included, per file (issue 7: "each exits 2 within a second").
+  constexpr double kMaxSeconds = 1.0;
+  const auto dir = temp_dir("bad_corpus");
+  const auto out = dir / "out.h5";
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(fs::path(kSource) / "tests" / "data" / "bad"))
+    if (e.path().extension() == ".yaml") files.push_back(e.path());
+  std::sort(files.begin(), files.end());
+  CHECK(files.size() >= 40);
+  for (const fs::path& file : files) {
+    std::ifstream in(file);
+    std::string first;
+    std::getline(in, first);
+    const std::string expect = first.rfind("# expect: ", 0) == 0 ? first.substr(10) : "";
+    const auto start = std::chrono::steady_clock::now();
+    const auto res = run("run " + file.string() + " --out " + out.string());
+    const std::chrono::duration<double> took = std::chrono::steady_clock::now() - start;
+    INFO(file.string() << " (" << took.count() << " s): " << res.output);
+    CHECK(res.code == 2);
+    CHECK_FALSE(expect.empty());
+    CHECK(res.output.find(expect) != std::string::npos);
+    CHECK(took.count() < kMaxSeconds);
+    CHECK_FALSE(fs::exists(out));
+  }
+  CHECK(fs::is_empty(dir));  // no temporary, no probe file left
 }
 
 TEST_CASE("zero excitation runs without NaN", "[apps]") {
