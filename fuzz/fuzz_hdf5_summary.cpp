@@ -6,8 +6,11 @@
 //  * raw: an input that starts with the HDF5 signature "\x89HDF\r\n\x1a\n" is written verbatim
 //    to the temporary file. This drives libhdf5's own parser over corrupt files. libhdf5 is the
 //    uninstrumented Debian build, so libFuzzer gets no coverage from inside it, and crashes in it
-//    are HDF5 bugs (1.10.x has many known ones), not ours. SCL_FUZZ_HDF5_RAW=0 in the
-//    environment skips these inputs (scripts/fuzz does that by default, see there).
+//    are HDF5 bugs (1.10.x has many known ones), not ours; where lib/io can keep libhdf5 away
+//    from one it does (the global heap loop: read_summary's file driver in
+//    lib/io/hdf5_summary.cpp). SCL_FUZZ_HDF5_RAW=0 in the environment skips these inputs
+//    (scripts/fuzz does that by default when fuzzing, and replays the reproducers in
+//    tests/data/fuzz-corpus/crashes/fuzz_hdf5_summary/ in raw mode).
 //  * recipe: any other input is decoded (FuzzedDataProvider) into a well-formed HDF5 file built
 //    with the HDF5 API: every attribute read_summary reads present or missing, of the expected or
 //    a wrong type class, size, byte order or shape, with arbitrary values; /stages and the

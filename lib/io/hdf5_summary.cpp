@@ -1,6 +1,14 @@
 // read_summary: the root attributes and per-stage metrics of a result file (hdf5_writer.hpp).
+#include <fcntl.h>
 #include <fmt/format.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
+#include <cerrno>
+#include <cstdint>
+#include <cstring>
+#include <new>
+#include <system_error>
 #include <vector>
 
 #include "common/error.hpp"
@@ -80,6 +88,208 @@ std::string read_string(hid_t obj, const std::string& where, const char* name) {
   return std::string(buffer.data());
 }
 
+// ---------------------------------------------------------------------------------------------
+// A read-only file driver that checks global heap collections before libhdf5 parses them.
+//
+// Variable-length strings (every string attribute write_hdf5 writes) live in global heap
+// collections ("GCOL"). libhdf5 1.10.8 parses a whole collection when it first reads from it
+// (H5HG__cache_heap_deserialize) and steps from object to object by each object's size field
+// without checking it: a free-space object of size 0 never advances (an endless loop inside
+// H5Aread, found by fuzz_hdf5_summary: tests/data/fuzz-corpus/crashes/fuzz_hdf5_summary/), and a
+// size that runs past the collection makes it read outside its buffer. A collection written by
+// libhdf5 is tiled exactly by its objects, so anything else is corruption. libhdf5 reads a
+// collection's first bytes as raw data (H5FD_MEM_DRAW: "treat global heap as raw data"), and
+// read_summary reads no dataset, so this driver checks the whole collection whenever a raw read
+// starts with the collection signature, and fails that read if the collection is corrupt. Only
+// collections that libhdf5 is about to parse are checked, none of the file's other bytes.
+// Otherwise the driver is sec2 reduced to reading (pread, zeros past the end of the file).
+
+struct CheckedFile {
+  H5FD_t base;  // first: libhdf5 treats a CheckedFile* as an H5FD_t*
+  int fd{-1};
+  haddr_t eoa{0};
+  haddr_t eof{0};
+  dev_t device{0};
+  ino_t inode{0};
+};
+
+void push_error(const std::string& message) {
+  H5Epush2(H5E_DEFAULT, __FILE__, "scl_checked_read", __LINE__, H5E_ERR_CLS, H5E_VFL,
+           H5E_READERROR, "%s", message.c_str());
+}
+
+/// Reads [addr, addr + size) into buf, zeros past the end of the file (as sec2 does).
+bool read_at(int fd, haddr_t addr, std::size_t size, unsigned char* buf) {
+  while (size > 0) {
+    const ssize_t n = ::pread(fd, buf, size, static_cast<off_t>(addr));
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      return false;
+    }
+    if (n == 0) {
+      std::memset(buf, 0, size);
+      return true;
+    }
+    buf += n;
+    addr += static_cast<haddr_t>(n);
+    size -= static_cast<std::size_t>(n);
+  }
+  return true;
+}
+
+std::uint64_t little_endian(const unsigned char* p, int bytes) {
+  std::uint64_t v = 0;
+  for (int i = bytes - 1; i >= 0; --i) v = (v << 8) | p[i];
+  return v;
+}
+
+/// Why the collection at `addr` (whose header is `header`) would make libhdf5 loop or read out
+/// of bounds; empty if it is sound. Steps through the object headers as libhdf5 does: objects
+/// are padded to 8 bytes, the free space (index 0) is not; a remainder too small for an object
+/// header is free space. Lengths are 8 bytes, libhdf5's default and what write_hdf5 writes; a
+/// file with other sizes fails elsewhere or has no matching signature layout.
+std::string corrupt_collection(const CheckedFile& file, haddr_t addr, const unsigned char* header) {
+  constexpr std::uint64_t kHeader = 4 + 1 + 3 + 8;        // signature, version, reserved, size
+  constexpr std::uint64_t kObjectHeader = 2 + 2 + 4 + 8;  // index, references, reserved, size
+  const auto at = [&](const std::string& why) {
+    return fmt::format("corrupt global heap collection at byte {}: {}", addr, why);
+  };
+  const std::uint64_t collection = little_endian(header + 8, 8);
+  if (addr > file.eof || collection > file.eof - addr)
+    return at(fmt::format("size {} runs past the end of the file", collection));
+  unsigned char object_header[kObjectHeader];
+  for (std::uint64_t pos = kHeader; pos < collection;) {
+    if (collection - pos < kObjectHeader) break;  // too small for an object: free space
+    if (!read_at(file.fd, addr + pos, kObjectHeader, object_header))
+      return at(fmt::format("read error: {}", std::generic_category().message(errno)));
+    const std::uint64_t index = little_endian(object_header, 2);
+    const std::uint64_t object = little_endian(object_header + 8, 8);
+    std::uint64_t need = object;
+    if (index > 0) {
+      if (object > collection) return at(fmt::format("object {} of size {} does not fit", index, object));
+      need = kObjectHeader + (object + 7) / 8 * 8;
+    }
+    if (need == 0)
+      return at(fmt::format("free space of size 0 at byte {} (libhdf5 would loop)", addr + pos));
+    if (need > collection - pos)
+      return at(fmt::format("object {} at byte {} runs past the collection", index, addr + pos));
+    pos += need;
+  }
+  return {};
+}
+
+H5FD_t* checked_open(const char* name, unsigned flags, hid_t /*fapl*/, haddr_t /*maxaddr*/) {
+  if ((flags & H5F_ACC_RDWR) != 0) {
+    push_error("the checked driver is read-only");
+    return nullptr;
+  }
+  const int fd = ::open(name, O_RDONLY | O_CLOEXEC);
+  if (fd < 0) {
+    push_error(fmt::format("{}: {}", name, std::generic_category().message(errno)));
+    return nullptr;
+  }
+  struct stat st {};
+  if (::fstat(fd, &st) != 0) {
+    push_error(fmt::format("{}: {}", name, std::generic_category().message(errno)));
+    ::close(fd);
+    return nullptr;
+  }
+  auto* file = new (std::nothrow) CheckedFile{};
+  if (file == nullptr) {
+    ::close(fd);
+    return nullptr;
+  }
+  file->fd = fd;
+  file->eof = static_cast<haddr_t>(st.st_size);
+  file->device = st.st_dev;
+  file->inode = st.st_ino;
+  return &file->base;
+}
+
+herr_t checked_close(H5FD_t* f) {
+  auto* file = reinterpret_cast<CheckedFile*>(f);
+  const int status = ::close(file->fd);
+  delete file;
+  return status == 0 ? 0 : -1;
+}
+
+int checked_cmp(const H5FD_t* a, const H5FD_t* b) {
+  const auto* x = reinterpret_cast<const CheckedFile*>(a);
+  const auto* y = reinterpret_cast<const CheckedFile*>(b);
+  if (x->device != y->device) return x->device < y->device ? -1 : 1;
+  if (x->inode != y->inode) return x->inode < y->inode ? -1 : 1;
+  return 0;
+}
+
+herr_t checked_query(const H5FD_t* /*f*/, unsigned long* flags) {
+  *flags = H5FD_FEAT_ACCUMULATE_METADATA | H5FD_FEAT_DATA_SIEVE;
+  return 0;
+}
+
+haddr_t checked_get_eoa(const H5FD_t* f, H5FD_mem_t /*type*/) {
+  return reinterpret_cast<const CheckedFile*>(f)->eoa;
+}
+
+herr_t checked_set_eoa(H5FD_t* f, H5FD_mem_t /*type*/, haddr_t addr) {
+  reinterpret_cast<CheckedFile*>(f)->eoa = addr;
+  return 0;
+}
+
+haddr_t checked_get_eof(const H5FD_t* f, H5FD_mem_t /*type*/) {
+  return reinterpret_cast<const CheckedFile*>(f)->eof;
+}
+
+herr_t checked_get_handle(H5FD_t* f, hid_t /*fapl*/, void** handle) {
+  *handle = &reinterpret_cast<CheckedFile*>(f)->fd;
+  return 0;
+}
+
+herr_t checked_read(H5FD_t* f, H5FD_mem_t type, hid_t /*dxpl*/, haddr_t addr, size_t size,
+                    void* buffer) {
+  const auto* file = reinterpret_cast<const CheckedFile*>(f);
+  auto* buf = static_cast<unsigned char*>(buffer);
+  if (!read_at(file->fd, addr, size, buf)) {
+    push_error(fmt::format("read at byte {}: {}", addr, std::generic_category().message(errno)));
+    return -1;
+  }
+  if (type == H5FD_MEM_DRAW && size >= 16 && std::memcmp(buf, "GCOL", 4) == 0 && buf[4] == 1) {
+    const std::string why = corrupt_collection(*file, addr, buf);
+    if (!why.empty()) {
+      push_error(why);
+      return -1;
+    }
+  }
+  return 0;
+}
+
+herr_t checked_write(H5FD_t* /*f*/, H5FD_mem_t /*type*/, hid_t /*dxpl*/, haddr_t /*addr*/,
+                     size_t /*size*/, const void* /*buffer*/) {
+  push_error("the checked driver is read-only");
+  return -1;
+}
+
+const H5FD_class_t kCheckedDriver = {
+    "scl_checked",                                          // name
+    (static_cast<haddr_t>(1) << (8 * sizeof(off_t) - 1)) - 1,  // maxaddr
+    H5F_CLOSE_WEAK,                                         // fc_degree
+    nullptr, nullptr, nullptr, nullptr,                     // terminate, sb_size/encode/decode
+    0, nullptr, nullptr, nullptr,                           // fapl
+    0, nullptr, nullptr,                                    // dxpl
+    checked_open, checked_close, checked_cmp, checked_query,
+    nullptr, nullptr, nullptr,                              // get_type_map, alloc, free
+    checked_get_eoa, checked_set_eoa, checked_get_eof, checked_get_handle,
+    checked_read, checked_write,
+    nullptr, nullptr, nullptr, nullptr,                     // flush, truncate, lock, unlock
+    H5FD_FLMAP_DICHOTOMY,
+};
+
+/// The driver's ID, registered once (callers hold the library mutex).
+hid_t checked_driver() {
+  static const hid_t id = H5FDregister(&kCheckedDriver);
+  if (id < 0) detail::fail("register the checked file driver");
+  return id;
+}
+
 Handle open_group(hid_t parent, const std::string& name, const std::string& path) {
   const htri_t exists = H5Lexists(parent, name.c_str(), H5P_DEFAULT);
   if (exists < 0) detail::fail(path);
@@ -89,6 +299,7 @@ Handle open_group(hid_t parent, const std::string& name, const std::string& path
 
 RunSummary read_file(const std::string& file_path) {
   Handle fapl = checked(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "create file access property list");
+  check(H5Pset_driver(fapl.get(), checked_driver(), nullptr), "set the checked file driver");
   check(H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG), "set file close degree");
   Handle file =
       checked(H5Fopen(file_path.c_str(), H5F_ACC_RDONLY, fapl.get()), H5Fclose, "open file");

@@ -440,6 +440,81 @@ TEST_CASE("read_summary rejects files that are not scl results", "[io]") {
                                              Catch::Contains("'scl_version' is missing"));
 }
 
+/// Offsets of the objects of the first global heap collection in `bytes`: {collection, objects}.
+std::pair<std::size_t, std::vector<std::size_t>> global_heap(const std::string& bytes) {
+  const std::size_t at = bytes.find("GCOL");
+  REQUIRE(at != std::string::npos);
+  const auto u64 = [&](std::size_t p) {
+    std::uint64_t v = 0;
+    for (int i = 7; i >= 0; --i) v = (v << 8) | static_cast<unsigned char>(bytes[p + i]);
+    return v;
+  };
+  const std::uint64_t size = u64(at + 8);
+  std::vector<std::size_t> objects;
+  for (std::uint64_t pos = 16; pos + 16 <= size;) {
+    objects.push_back(at + pos);
+    const unsigned index = static_cast<unsigned char>(bytes[at + pos]) |
+                           static_cast<unsigned>(static_cast<unsigned char>(bytes[at + pos + 1])) << 8;
+    const std::uint64_t object = u64(at + pos + 8);
+    pos += index > 0 ? 16 + (object + 7) / 8 * 8 : object;
+  }
+  return {at, objects};
+}
+
+void put_u64(std::string& bytes, std::size_t at, std::uint64_t v) {
+  for (int i = 0; i < 8; ++i) bytes[at + i] = static_cast<char>((v >> (8 * i)) & 0xff);
+}
+
+TEST_CASE("read_summary rejects a corrupt global heap before libhdf5 loops on it", "[io]") {
+  // libhdf5 1.10.8 steps through a global heap collection by each object's size: a free-space
+  // object of size 0 is an endless loop inside H5Aread of any string attribute (found by
+  // fuzz_hdf5_summary), a size past the collection an out-of-bounds read. read_summary's file
+  // driver checks a collection before libhdf5 parses it. (A regression hangs: the io test has a
+  // ctest timeout.)
+  const TempDir dir("gheap");
+  const std::string good = dir.file("good.h5");
+  write_hdf5(make_record(), good);
+  REQUIRE(read_summary(good).stages.size() == 2);
+  const std::string bytes = slurp(good);
+  const auto [collection, objects] = global_heap(bytes);
+  REQUIRE(objects.size() >= 3);
+  const auto write = [&](const std::string& name, const std::string& content) {
+    std::ofstream(dir.file(name), std::ios::binary) << content;
+    return dir.file(name);
+  };
+
+  SECTION("the fuzzer's reproducer") {
+    const std::string repro = std::string(SCL_SOURCE_DIR) +
+        "/tests/data/fuzz-corpus/crashes/fuzz_hdf5_summary/hang-h5hg-free-space-size-zero.h5";
+    CHECK_THROWS_WITH(read_summary(repro),
+                      Catch::Contains("not an scl result") &&
+                          Catch::Contains("corrupt global heap collection at byte 2048") &&
+                          Catch::Contains("libhdf5 would loop"));
+  }
+  SECTION("free space of size 0") {
+    std::string bad = bytes;
+    const std::size_t free_space = objects.back();
+    REQUIRE(bad[free_space] == 0);  // index 0: the free space, last in the collection
+    REQUIRE(bad[free_space + 1] == 0);
+    put_u64(bad, free_space + 8, 0);
+    CHECK_THROWS_WITH(read_summary(write("zero.h5", bad)), Catch::Contains("libhdf5 would loop"));
+  }
+  SECTION("an object that runs past the collection") {
+    std::string bad = bytes;
+    put_u64(bad, objects[1] + 8, 1u << 20);
+    CHECK_THROWS_WITH(read_summary(write("long.h5", bad)), Catch::Contains("does not fit"));
+    std::uint64_t size = 0;
+    for (int i = 7; i >= 0; --i) size = (size << 8) | static_cast<unsigned char>(bytes[collection + 8 + i]);
+    put_u64(bad, objects[1] + 8, size);  // fits the collection's size, not what is left of it
+    CHECK_THROWS_WITH(read_summary(write("long2.h5", bad)), Catch::Contains("runs past the collection"));
+  }
+  SECTION("a collection that runs past the end of the file") {
+    std::string bad = bytes;
+    put_u64(bad, collection + 8, bytes.size());
+    CHECK_THROWS_WITH(read_summary(write("past.h5", bad)), Catch::Contains("past the end of the file"));
+  }
+}
+
 TEST_CASE("write_hdf5 is deterministic", "[io]") {
   const TempDir dir("determinism");
   const RunRecord run = make_record();
