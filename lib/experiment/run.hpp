@@ -14,8 +14,13 @@ struct RunOptions {
   const std::atomic<bool>* stop{nullptr};
   /// (stage index, steps done, steps total, simulated seconds per step)
   std::function<void(int, std::int64_t, std::int64_t)> progress;
+  std::int64_t progress_every{2000};  ///< steps between progress calls
   /// Called after each stage completes (for the per-stage summary line).
   std::function<void(int, const StageRecord&)> on_stage;
+  /// Called with true before and false after the periodic model-based backup solve (a DARE of
+  /// the identified model every `safety.model_backup_every` steps), the one part of the step
+  /// loop that allocates; tests/no_malloc uses it to leave exactly that section out.
+  std::function<void(bool)> model_solve;
 };
 
 /// Runs every stage of `spec` in order, carrying the kernel from stage to stage.
