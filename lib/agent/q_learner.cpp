@@ -46,7 +46,11 @@ QLearner::QLearner(const LearnerOptions& options, Eigen::Index nx, Eigen::Index 
       d_(nx + ma),
       nf_(feature_count(nx + ma)),
       nc_(nf_ + (options.constant_feature ? 1 : 0)),
-      gamma_(gamma) {
+      gamma_(gamma),
+      // Sized here, not assigned later: LLT(size) leaves its info() unset, and copying that
+      // enum is undefined behaviour (UBSan reports it).
+      lu_(ma, ma),
+      llt_(ma) {
   if (nx < 1 || ma < 1) throw std::invalid_argument("QLearner: empty state or input");
   if (H0.rows() != d_ || H0.cols() != d_) throw std::invalid_argument("QLearner: H0 must be d x d");
   if (!(options.sample_factor >= 1.0))
@@ -66,8 +70,6 @@ QLearner::QLearner(const LearnerOptions& options, Eigen::Index nx, Eigen::Index 
   rhs_.resize(rows_);
   HZn_.resize(d_);
   null_.resize(nc_, nc_);
-  lu_ = Eigen::FullPivLU<Eigen::MatrixXd>(ma_, ma_);
-  llt_ = Eigen::LLT<Eigen::MatrixXd>(ma_);
   gain_rhs_.resize(ma_, nx_);
   for (Eigen::Index i = 0; i < d_; ++i)
     for (Eigen::Index j = i; j < d_; ++j) policy_feature_.push_back(i >= nx_ || j >= nx_);
