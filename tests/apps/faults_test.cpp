@@ -31,39 +31,14 @@ fs::path temp_dir(const std::string& name) {
   return d;
 }
 
-/// Starts scl with `args` (stderr to `log`), sends `sig` after `delay`, returns the exit code.
-int run_and_signal(const std::vector<std::string>& args, int sig, std::chrono::milliseconds delay,
-                   const fs::path& log, const std::function<void()>& during = {}) {
+/// Forks scl with `args`, stderr to `log` (opened with `mode`); `child` runs in the child before
+/// exec (e.g. setrlimit). Returns the child's pid.
+pid_t start_scl(const std::vector<std::string>& args, const fs::path& log, const char* mode,
+                const std::function<void()>& child = {}) {
   const pid_t pid = fork();
   REQUIRE(pid >= 0);
   if (pid == 0) {
-    FILE* f = std::freopen(log.c_str(), "w", stderr);
-    (void)f;
-    std::vector<char*> argv;
-    std::string bin = SCL_BINARY;
-    argv.push_back(bin.data());
-    std::vector<std::string> copy = args;
-    for (auto& a : copy) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    execv(bin.c_str(), argv.data());
-    _exit(127);
-  }
-  std::this_thread::sleep_for(delay);
-  if (during) during();
-  if (sig != 0) kill(pid, sig);
-  int status = 0;
-  waitpid(pid, &status, 0);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-}
-
-/// Runs scl with `args` to completion, stderr appended to `log`; `child` runs in the child
-/// before exec (e.g. setrlimit). Returns the exit code, or 128 + the signal that ended it.
-int spawn(const std::vector<std::string>& args, const fs::path& log,
-          const std::function<void()>& child = {}) {
-  const pid_t pid = fork();
-  REQUIRE(pid >= 0);
-  if (pid == 0) {
-    FILE* f = std::freopen(log.c_str(), "a", stderr);
+    FILE* f = std::freopen(log.c_str(), mode, stderr);
     (void)f;
     if (child) child();
     std::vector<char*> argv;
@@ -75,9 +50,31 @@ int spawn(const std::vector<std::string>& args, const fs::path& log,
     execv(bin.c_str(), argv.data());
     _exit(127);
   }
+  return pid;
+}
+
+/// Waits for `pid`; returns its exit code, or 128 + the signal that ended it.
+int wait_exit_code(pid_t pid) {
   int status = 0;
   waitpid(pid, &status, 0);
   return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+/// Starts scl with `args` (stderr to `log`), sends `sig` after `delay`, returns the exit code.
+int run_and_signal(const std::vector<std::string>& args, int sig, std::chrono::milliseconds delay,
+                   const fs::path& log, const std::function<void()>& during = {}) {
+  const pid_t pid = start_scl(args, log, "w");
+  std::this_thread::sleep_for(delay);
+  if (during) during();
+  if (sig != 0) kill(pid, sig);
+  return wait_exit_code(pid);
+}
+
+/// Runs scl with `args` to completion, stderr appended to `log`; `child` runs in the child
+/// before exec (e.g. setrlimit). Returns the exit code, or 128 + the signal that ended it.
+int spawn(const std::vector<std::string>& args, const fs::path& log,
+          const std::function<void()>& child = {}) {
+  return wait_exit_code(start_scl(args, log, "a", child));
 }
 
 /// The child's RLIMIT_FSIZE: writes beyond `bytes` fail as on a full disk. SIGXFSZ keeps its
