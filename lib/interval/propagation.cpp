@@ -76,7 +76,6 @@ Propagator::Propagator(Eigen::Index nx, Eigen::Index m, Eigen::Index max_horizon
   cached_mask_.assign(static_cast<std::size_t>(m), 0);
   rows_.assign(static_cast<std::size_t>(m), InputRow{0.0, 0.0, 0.0, 0.0});
   tube_mid_.setZero(nx, max_horizon + 1);
-  cr_.setZero(nx);
   tube_rad_.setZero(nx, max_horizon + 1);
 }
 

@@ -244,7 +244,6 @@ class Propagator {
   std::vector<InputRow> rows_;
   // Projection tube: column j is the enclosure of X_j.
   Eigen::MatrixXd tube_mid_, tube_rad_;
-  mutable Eigen::VectorXd cr_;  ///< workspace of enclose(): |c| + r
   int last_rebuilds_{0};
 };
 
@@ -347,22 +346,42 @@ void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
                          const Eigen::Ref<const Eigen::VectorXd>& r, const Inputs& input,
                          Eigen::Ref<Eigen::VectorXd> out_mid,
                          Eigen::Ref<Eigen::VectorXd> out_rad) const {
-  const Eigen::MatrixXd& Bc = model_.Bc;
-  // Matrix-vector products: every entry is still a sum of the same products, in some order,
-  // which is all the rounding argument above needs (it holds for any summation order, with or
-  // without fused multiply-add).
-  cr_ = c.cwiseAbs() + r;
-  out_mid.noalias() = Mc * c;
-  out_rad.noalias() = A1 * r;
-  out_rad.noalias() += A2 * cr_;
-  double scale = 1.0 + cr_.sum();  // 1 + Σ(|c| + r) + Σμ + Σα, for the underflow term
+  // One fused pass over the columns (Mc, A1, A2 column j together, then the input columns):
+  // every entry is still the same sum of products, in some order, which is all the rounding
+  // argument above needs (it holds for any summation order, with or without fused multiply-add).
+  // Written out rather than as three Eigen matrix-vector products: at these sizes (nx ~ 4..16)
+  // the products' dispatch cost more than the arithmetic.
+  const Eigen::Index n = nx_;
+  const double* __restrict cp = c.data();
+  const double* __restrict rp = r.data();
+  double* __restrict om = out_mid.data();
+  double* __restrict orad = out_rad.data();
+  for (Eigen::Index i = 0; i < n; ++i) om[i] = orad[i] = 0.0;
+  double scale = 1.0;  // 1 + Σ(|c| + r) + Σμ + Σα, for the underflow term
+  for (Eigen::Index j = 0; j < n; ++j) {
+    const double cj = cp[j], rj = rp[j], crj = std::abs(cj) + rj;
+    scale += crj;
+    const double* __restrict mc = Mc.data() + j * n;
+    const double* __restrict a1 = A1.data() + j * n;
+    const double* __restrict a2 = A2.data() + j * n;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      om[i] += mc[i] * cj;
+      orad[i] += a1[i] * rj + a2[i] * crj;
+    }
+  }
   for (Eigen::Index k = 0; k < m_; ++k) {
     const InputRow w = input(k);
-    out_mid += w.mid * Bc.col(k);
-    out_rad += w.rad * A3_.col(k) + w.mag * A4_.col(k) + w.abs * A5_.col(k);
+    const double* __restrict bc = model_.Bc.data() + k * n;
+    const double* __restrict a3 = A3_.data() + k * n;
+    const double* __restrict a4 = A4_.data() + k * n;
+    const double* __restrict a5 = A5_.data() + k * n;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      om[i] += w.mid * bc[i];
+      orad[i] += w.rad * a3[i] + w.mag * a4[i] + w.abs * a5[i];
+    }
     scale += w.mag + w.abs;
   }
-  out_rad.array() += rc_.eta * scale;
+  for (Eigen::Index i = 0; i < n; ++i) orad[i] += rc_.eta * scale;
 }
 
 inline void Propagator::step(const Eigen::Ref<const Eigen::VectorXd>& x_mid,
@@ -466,7 +485,10 @@ int Propagator::project(const Eigen::Ref<const Eigen::MatrixXd>& K,
         row.abs = std::abs(row.mid) + row.rad;
       }
     }
-    if (!cache_valid_ || mask_ != cached_mask_) {
+    bool same_mask = cache_valid_;
+    for (Eigen::Index k = 0; k < m_ && same_mask; ++k)
+      same_mask = mask_[static_cast<std::size_t>(k)] == cached_mask_[static_cast<std::size_t>(k)];
+    if (!same_mask) {
       rebuild(K);
       ++last_rebuilds_;
     }

@@ -55,7 +55,7 @@ VisitedIndex::VisitedIndex(std::vector<int> states, Eigen::VectorXd delta, int c
   keys_.assign(static_cast<std::size_t>(capacity_), 0);
   used_.assign(static_cast<std::size_t>(capacity_), 0);
   count_.assign(static_cast<std::size_t>(capacity_), 0);
-  reps_.assign(static_cast<std::size_t>(capacity_) * static_cast<std::size_t>(per_cell_) * states_.size(), 0.0);
+  reps_.reset(new double[static_cast<std::size_t>(capacity_) * static_cast<std::size_t>(per_cell_) * states_.size()]);
 }
 
 std::uint64_t VisitedIndex::key(const Eigen::Ref<const Eigen::VectorXd>& X) const {
@@ -100,7 +100,7 @@ void VisitedIndex::add(const Eigen::Ref<const Eigen::VectorXd>& X) {
   int& c = count_[static_cast<std::size_t>(s)];
   if (c >= per_cell_) return;
   const std::size_t k = states_.size();
-  double* rep = reps_.data() + (static_cast<std::size_t>(s) * static_cast<std::size_t>(per_cell_) + static_cast<std::size_t>(c)) * k;
+  double* rep = reps_.get() + (static_cast<std::size_t>(s) * static_cast<std::size_t>(per_cell_) + static_cast<std::size_t>(c)) * k;
   for (std::size_t i = 0; i < k; ++i) rep[i] = X(states_[i]);
   ++c;
   ++stored_;
@@ -119,7 +119,7 @@ bool VisitedIndex::close(const Eigen::Ref<const Eigen::VectorXd>& mid, const Eig
   const std::size_t k = states_.size();
   const int c = count_[static_cast<std::size_t>(s)];
   for (int j = 0; j < c; ++j) {
-    const double* rep = reps_.data() + (static_cast<std::size_t>(s) * static_cast<std::size_t>(per_cell_) + static_cast<std::size_t>(j)) * k;
+    const double* rep = reps_.get() + (static_cast<std::size_t>(s) * static_cast<std::size_t>(per_cell_) + static_cast<std::size_t>(j)) * k;
     bool inside = true;
     for (std::size_t i = 0; i < k && inside; ++i)
       inside = std::abs(mid(states_[i]) - rep[i]) + rad(states_[i]) <= delta_(static_cast<Eigen::Index>(i));

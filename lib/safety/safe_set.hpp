@@ -3,6 +3,7 @@
 // Mannucci et al. 2018).
 #include <Eigen/Dense>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "interval/propagation.hpp"
@@ -70,7 +71,9 @@ class VisitedIndex {
   std::vector<std::uint64_t> keys_;
   std::vector<std::uint8_t> used_;
   std::vector<int> count_;
-  std::vector<double> reps_;  ///< capacity x per_cell x k
+  /// capacity x per_cell x k, left uninitialised: a slot's first count_ entries are written
+  /// before they are read, and the untouched pages of a large table cost nothing.
+  std::unique_ptr<double[]> reps_;
   std::int64_t cells_{0}, stored_{0};
 };
 

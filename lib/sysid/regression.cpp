@@ -73,7 +73,10 @@ void Regression::add(const Eigen::Ref<const Eigen::VectorXd>& row) {
     const double vj = v_(j);
     if (vj == 0.0) continue;
     const double tjj = T_(j, j);
-    const double h = std::hypot(tjj, vj);
+    // std::hypot guards against overflow and underflow at several times the cost; the plain
+    // formula is as accurate whenever both squares are comfortably representable.
+    const double big = std::max(std::abs(tjj), std::abs(vj));
+    const double h = big < 1e150 && big > 1e-150 ? std::sqrt(tjj * tjj + vj * vj) : std::hypot(tjj, vj);
     const double c = tjj / h;
     const double s = vj / h;
     T_(j, j) = h;
