@@ -1,7 +1,17 @@
 # MSD safe curriculum (issue 4; thesis §8.4, Table 8.2): the curriculum of
 # configs/msd/curriculum.yaml with measurement noise σ = 0.0012 on every plant state and the
-# SHERPA safety filter fed by online least-squares identification (growing window, first
-# estimate after 9·(p² + n(n+m)) samples, √3σ uniform bounds — thesis §8.5.2).
+# SHERPA safety filter fed by online least-squares identification (growing window).
+# Identifier, two deliberate departures from the thesis (§8.5.2: first estimate after
+# 9·(p² + n(n+m)) samples, √3σ "uniform" bounds), both measured on 200-run sweeps:
+#  - bound: normal, lambda: 3 (3σ). With √3σ the interval model holds every true parameter in
+#    only 19 % of the recorded steps of stage 3 (mean coverage 97 %: about 2 of 58 parameters
+#    outside), so SHERPA's certificates rest on a model that does not contain the plant; with
+#    3σ it holds all of them in 88 % of the steps (coverage 99.7 %).
+#  - sample_factor: 3 (first model after 1.74 s in stage 3 instead of 5.22 s). Before the first
+#    model SHERPA cannot act; with 9, 7 of 200 runs left the safe set in that window (5 never
+#    came back) because the transferred policy does not yet control the new mass.
+# With both, no run of seeds 1–400 entered the FSS while the filter was active; for the thesis'
+# identifier use --set defaults.sysid.sample_factor=9 --set defaults.sysid.bound=uniform.
 # SHERPA, Table 8.2: 10 backup candidates per certification, 10 action tries, backup store of 10,
 # projection 16–21 steps (the authors' code accepts 16–21 for the thesis' "20"), FSS ±0.5 m on
 # the restricted state m3.x (the last mass), sensor reach 0.1 m, α = 10 % random candidates,
@@ -44,7 +54,7 @@ defaults:
   fatal_bounds:
     - {state: m3.x, range: [-0.5, 0.5]}
   transfer: {enabled: true, new_entries: identity}
-  sysid: {window: growing, sample_factor: 9, bound: uniform}
+  sysid: {window: growing, sample_factor: 3, bound: normal, lambda: 3}
   safety:
     type: sherpa
     restricted: [m3.x]
