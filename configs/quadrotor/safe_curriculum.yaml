@@ -1,7 +1,11 @@
 # Quadrotor safe curriculum (issue 4; thesis article §IV.B): configs/quadrotor/curriculum.yaml
 # with the SHERPA filter on φ in stage 2 (roll) and on φ and θ in stage 3 (pitch): FSS ±30°,
-# sensor reach 7.5°, δ 5° on the angles and 7.5° on rates and references, projection 10–120
-# steps; identification as in the MSD safe curriculum. Input bounds (needed by the filter, not
+# sensor reach 7.5°, closeness (ergodicity) on the states of the filtered torques only — φ, p
+# and φ's references in stage 2, and θ, q, θ's references besides in stage 3 (thesis §IV.B) —
+# with δ 5° on angles and 7.5° on rates and references, projection 10–120 steps;
+# identification as in the MSD safe curriculum. (With ψ, r and every reference in the closeness
+# test as well, the excited supervisor inputs keep those enclosures wide, and stage 2 never
+# certified a backup: every step was a last resort.) Input bounds (needed by the filter, not
 # given in the thesis): |f_t| <= 1000 N, |τ| <= 50 N m, wide enough not to bind the supervisor.
 # Quadrotor curriculum (thesis §IV.B, Table 3, Table 5; SPEC §7): the agent takes over one
 # input per stage from an LQR supervisor — τz (tracks ψ and r), then τx (φ, p), τy (θ, q) and
@@ -67,9 +71,11 @@ stages:
       type: sherpa
       restricted: [phi]
       sensor_reach: 0.1308996938995747
+      # Ergodicity on the states of τx only, as in the thesis (§IV.B): φ ±5°, p and φ's
+      # reference states ±7.5°.
       closeness:
-        - {states: [phi, theta, psi], delta: 0.08726646259971647}
-        - {states: [p, q, r, "*_ref", "*_ref.rate"], delta: 0.1308996938995747}
+        - {states: [phi], delta: 0.08726646259971647}
+        - {states: [p, phi_ref, phi_ref.rate], delta: 0.1308996938995747}
       horizon: [10, 120]
       keep_excitation: false
       include_supervisor: true
@@ -93,9 +99,10 @@ stages:
       type: sherpa
       restricted: [phi, theta]
       sensor_reach: 0.1308996938995747
+      # Ergodicity on the states of τx and τy (§IV.B): φ, θ ±5°, p, q and their references ±7.5°.
       closeness:
-        - {states: [phi, theta, psi], delta: 0.08726646259971647}
-        - {states: [p, q, r, "*_ref", "*_ref.rate"], delta: 0.1308996938995747}
+        - {states: [phi, theta], delta: 0.08726646259971647}
+        - {states: [p, q, phi_ref, phi_ref.rate, theta_ref, theta_ref.rate], delta: 0.1308996938995747}
       horizon: [10, 120]
       keep_excitation: false
       include_supervisor: true
