@@ -450,7 +450,8 @@ experiment::SafetySpec read_safety(const Field& f, const Signals& sig,
   const MapField m(f, {"type", "restricted", "sensor_reach", "closeness", "horizon", "backup_tries",
                        "action_tries", "max_backups", "perturbation", "random_probability",
                        "keep_excitation", "excitation_sigmas", "noise_in_initial", "noise_sigmas",
-                       "include_supervisor", "model_backup", "model_backup_every", "last_resort"});
+                       "include_supervisor", "model_backup", "model_backup_every", "last_resort",
+                       "excite_last_resort"});
   experiment::SherpaSpec s;
   const Field restricted = m.need("restricted");
   s.restricted = read_names(restricted);
@@ -503,6 +504,7 @@ experiment::SafetySpec read_safety(const Field& f, const Signals& sig,
   if (auto v = m.get("noise_sigmas")) s.noise_sigmas = read_number(*v, Sign::kNonNegative);
   if (auto v = m.get("include_supervisor")) s.include_supervisor = read_bool(*v);
   if (auto v = m.get("model_backup")) s.model_backup = read_bool(*v);
+  if (auto v = m.get("excite_last_resort")) s.excite_last_resort = read_bool(*v);
   if (auto v = m.get("model_backup_every")) s.model_backup_every = static_cast<int>(read_integer(*v, 1, 1000000));
   if (auto v = m.get("last_resort")) {
     s.last_resort = static_cast<experiment::LastResortSpec>(

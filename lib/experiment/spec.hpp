@@ -106,6 +106,7 @@ struct SherpaSpec {
   bool model_backup{false};
   int model_backup_every{50};
   LastResortSpec last_resort{LastResortSpec::kBackupGain};
+  bool excite_last_resort{false};
 };
 struct NoSafety {};
 using SafetySpec = std::variant<NoSafety, SherpaSpec>;

@@ -115,6 +115,7 @@ safety::SherpaParams sherpa_params(const SherpaSpec& sh, const StageSpec& spec, 
   p.noise_radius.head(task.n) = noise_mean.cwiseAbs() + sh.noise_sigmas * noise_std;
   p.include_supervisor = sh.include_supervisor;
   p.last_resort = static_cast<safety::LastResort>(static_cast<int>(sh.last_resort));
+  p.excite_last_resort = sh.excite_last_resort;
   p.model_backup = sh.model_backup;
   p.u_lower = sat.lower;
   p.u_upper = sat.upper;

@@ -239,6 +239,8 @@ Decision Sherpa::filter(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u) {
       }
       break;
   }
+  if (p_.excite_last_resort && !p_.keep_excitation && p_.last_resort != LastResort::kPassThrough)
+    for (int r : p_.agent_rows) u(r) = std::min(p_.u_upper(r), std::max(p_.u_lower(r), u(r) + in.excitation(r)));
   return d;
 }
 

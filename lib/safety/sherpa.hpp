@@ -53,6 +53,10 @@ struct SherpaParams {
   /// of the identified model) as the second candidate, after the agent's gain.
   bool model_backup{false};
   LastResort last_resort{LastResort::kBackupGain};
+  /// scl option: the last resort (uncertified anyway) adds the agent's excitation sample to the
+  /// agent rows, so the data the agent learns from stays excited through long interventions.
+  /// Without keep_excitation the original drops it; with keep_excitation the gains carry it.
+  bool excite_last_resort{false};
   Eigen::VectorXd u_lower, u_upper;   ///< saturation, m
   std::vector<int> agent_rows;        ///< input rows the filter may change
 };

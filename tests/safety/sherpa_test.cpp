@@ -212,6 +212,24 @@ TEST_CASE("last resort model_gain applies the model gain when nothing is certifi
   CHECK(d.mode == Mode::kLastResort);
   CHECK(d.backup_source == BackupSource::kModelGain);
   CHECK(u(0) == Approx(-0.3));
+  // excite_last_resort adds the excitation sample to the last resort, within the bounds.
+  {
+    SherpaParams q = p;
+    q.excite_last_resort = true;
+    Sherpa excited(q, 3);
+    excited.set_model(double_integrator());
+    excited.set_model_gain(K_model);
+    Eigen::VectorXd e1(1);
+    e1(0) = 0.25;
+    u(0) = 1.0;
+    Decision de = excited.filter(StepInput{X, stabilising_gain(), e1}, u);
+    CHECK(de.mode == Mode::kLastResort);
+    CHECK(u(0) == Approx(-0.05));
+    e1(0) = 1e6;
+    u(0) = 1.0;
+    (void)excited.filter(StepInput{X, stabilising_gain(), e1}, u);
+    CHECK(u(0) == Approx(q.u_upper(0)));
+  }
   // A non-finite model gain is dropped, not applied.
   K_model(0, 0) = std::numeric_limits<double>::quiet_NaN();
   filter.set_model_gain(K_model);
