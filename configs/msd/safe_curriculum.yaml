@@ -6,13 +6,14 @@
 #  - bound: normal, lambda: 3 (3σ). With √3σ the interval model holds every true parameter in
 #    only 19 % of the recorded steps of stage 3 (mean coverage 97 %: about 2 of 58 parameters
 #    outside), so SHERPA's certificates rest on a model that does not contain the plant; with
-#    3σ it holds all of them in about 88 % of the steps (coverage 99.7 %).
+#    3σ it holds all of them in 92 % of the steps (coverage 99.9 %).
 #  - sample_factor: 2 (first model after 1.16 s in stage 3 instead of 5.22 s). Before the first
 #    model SHERPA cannot act; with 9, 7 of 200 runs left the safe set in that window (5 never
 #    came back) because the transferred policy does not yet control the new mass.
 # scl option, on here: excite_last_resort — the (uncertified) last resort adds the agent's
 # excitation sample, so the agent keeps learning from excited data through long interventions
-# (stabilising after stage 3: 93.8 % of seeds 1–400 with it, 89.2 % without).
+# (stabilising after stage 3, seeds 1–200: 96.0 % with it, 82.5 % without; 94.0 % of seeds
+# 1–400 with it).
 # For the thesis' identifier use --set defaults.sysid.sample_factor=9 --set defaults.sysid.bound=uniform.
 # SHERPA, Table 8.2: 10 backup candidates per certification, 10 action tries, backup store of 10,
 # projection 16–21 steps (the authors' code accepts 16–21 for the thesis' "20"), FSS ±0.5 m on
