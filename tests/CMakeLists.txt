@@ -2,6 +2,7 @@ find_package(Catch2 2 REQUIRED)
 
 add_library(scl_test_main STATIC main.cpp)
 target_link_libraries(scl_test_main PUBLIC Catch2::Catch2)
+target_include_directories(scl_test_main PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})  # shared test helpers
 target_compile_definitions(scl_test_main PUBLIC
   SCL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   SCL_BINARY="$<TARGET_FILE:scl>")

@@ -14,6 +14,8 @@
 #include <sstream>
 #include <string>
 
+#include "bad_corpus.hpp"
+
 namespace fs = std::filesystem;
 
 namespace {
@@ -179,16 +181,11 @@ TEST_CASE("every config of tests/data/bad: scl run exits 2 within a second, no r
   constexpr double kMaxWallSeconds = 10.0;
   const auto dir = temp_dir("bad_corpus");
   const auto out = dir / "out.h5";
-  std::vector<fs::path> files;
-  for (const auto& e : fs::directory_iterator(fs::path(kSource) / "tests" / "data" / "bad"))
-    if (e.path().extension() == ".yaml") files.push_back(e.path());
-  std::sort(files.begin(), files.end());
-  CHECK(files.size() >= 40);
-  for (const fs::path& file : files) {
-    std::ifstream in(file);
-    std::string first;
-    std::getline(in, first);
-    const std::string expect = first.rfind("# expect: ", 0) == 0 ? first.substr(10) : "";
+  const auto corpus = scl::test::bad_corpus(kSource);
+  CHECK(corpus.size() >= 40);
+  for (const auto& bad : corpus) {
+    const fs::path& file = bad.file;
+    const std::string& expect = bad.expected;
     const double cpu_before = children_cpu_seconds();
     const auto start = std::chrono::steady_clock::now();
     const auto res = run("run " + file.string() + " --out " + out.string());
