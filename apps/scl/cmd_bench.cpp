@@ -2,7 +2,11 @@
 // built-in benchmark configs, with HDF5 recording on (and off, for the ratio). Each case runs
 // `--seeds` seeds back to back; the median over `--repeats` repetitions is reported, as wall
 // time and as this thread's CPU time (the latter is what a loaded machine does not distort).
-// The filter's cost is the safe curriculum against the same config with `safety: none`.
+// The repetitions are interleaved (repetition r runs every case once) so that a change in the
+// machine's load affects every case alike and the ratios stay comparable.
+// Two costs of the safety layer are printed: SHERPA alone (the safe curriculum against the same
+// config with `safety: none`, its `sysid:` section still identifying the plant), and SHERPA with
+// its identifier (against `safety: none`, where the identifier is off as well).
 #include <fmt/format.h>
 #include <time.h>
 #include <unistd.h>
@@ -63,17 +67,21 @@ void add_bench_command(CLI::App& app, Globals& globals) {
         {"msd/curriculum", "msd/curriculum", {}, 7.0},
         {"msd/curriculum_noise", "msd/curriculum_noise", {}, 7.0},
         {"msd/safe_curriculum", "msd/safe_curriculum", {}, 0.33},
-        {"  same, filter off", "msd/safe_curriculum", {"defaults.safety={type: none}"}, 0.0}};
+        {"  filter off, sysid on", "msd/safe_curriculum",
+         {"defaults.safety={type: none}", "defaults.sysid.enabled=true"}, 0.0},
+        {"  filter and sysid off", "msd/safe_curriculum", {"defaults.safety={type: none}"}, 0.0}};
     const auto dir = std::filesystem::temp_directory_path() / fmt::format("scl-bench-{}", ::getpid());
     std::filesystem::create_directories(dir);
     fmt::print("{} seeds per case, median of {} repetitions, one thread\n", *seeds, *repeats);
     fmt::print("{:<22} {:>8} {:>11} {:>13} {:>13} {:>11} {:>9} {:>11}\n", "case", "sim [s]", "wall [ms]",
                "sim-s/wall-s", "sim-s/cpu-s", "no-record", "rec cost", "vs authors");
-    std::vector<Timing> timings;
-    for (const auto& c : cases) {
-      auto spec = load_spec(c.config, c.sets, std::nullopt);
-      std::vector<double> wall, cpu, wall_no_io;
-      for (int r = 0; r < *repeats; ++r) {
+    std::vector<experiment::RunSpec> specs;
+    for (const auto& c : cases) specs.push_back(load_spec(c.config, c.sets, std::nullopt));
+    const auto n_cases = cases.size();
+    std::vector<std::vector<double>> wall(n_cases), cpu(n_cases), wall_no_io(n_cases);
+    for (int r = 0; r < *repeats; ++r) {
+      for (std::size_t ci = 0; ci < n_cases; ++ci) {
+        auto& spec = specs[ci];
         double w = 0.0, u = 0.0, wo = 0.0;
         for (int s = 1; s <= *seeds; ++s) {
           spec.seed = static_cast<std::uint64_t>(s);
@@ -87,13 +95,17 @@ void add_bench_command(CLI::App& app, Globals& globals) {
           wo += std::chrono::duration<double>(t1 - t0).count();
           w += std::chrono::duration<double>(t2 - t0).count();
         }
-        wall.push_back(w);
-        cpu.push_back(u);
-        wall_no_io.push_back(wo);
+        wall[ci].push_back(w);
+        cpu[ci].push_back(u);
+        wall_no_io[ci].push_back(wo);
       }
-      const Timing t{median(wall), median(cpu), median(wall_no_io)};
+    }
+    std::vector<Timing> timings;
+    for (std::size_t ci = 0; ci < n_cases; ++ci) {
+      const auto& c = cases[ci];
+      const Timing t{median(wall[ci]), median(cpu[ci]), median(wall_no_io[ci])};
       timings.push_back(t);
-      const double sim = simulated_seconds(spec) * *seeds;
+      const double sim = simulated_seconds(specs[ci]) * *seeds;
       const std::string authors = c.authors_rate > 0 ? fmt::format("{:.0f}x", (sim / t.wall) / c.authors_rate) : "";
       fmt::print("{:<22} {:>8.0f} {:>11.1f} {:>13.0f} {:>13.0f} {:>11.0f} {:>8.2f}x {:>11}\n", c.label, sim,
                  1e3 * t.wall, sim / t.wall, sim / t.cpu, sim / t.wall_no_io, t.wall / t.wall_no_io, authors);
@@ -101,10 +113,14 @@ void add_bench_command(CLI::App& app, Globals& globals) {
     fmt::print("(sim-s/wall-s with HDF5 recording on; 'vs authors' divides by the authors' Python "
                "figure quoted in the issue, not measured here)\n");
     const Timing& with = timings[3];
-    const Timing& without = timings[4];
-    fmt::print("safety filter cost: msd/safe_curriculum takes {:.2f}x the wall time ({:.2f}x the CPU time) of the "
-               "same config with the filter off\n",
-               with.wall / without.wall, with.cpu / without.cpu);
+    const Timing& sysid_only = timings[4];
+    const Timing& neither = timings[5];
+    fmt::print("SHERPA cost: msd/safe_curriculum takes {:.2f}x the wall time ({:.2f}x the CPU time) of the same "
+               "config with the filter off and its identifier still on\n",
+               with.wall / sysid_only.wall, with.cpu / sysid_only.cpu);
+    fmt::print("SHERPA + identifier cost: {:.2f}x the wall time ({:.2f}x the CPU time) of the same config with "
+               "both off (the identifier alone: {:.2f}x)\n",
+               with.wall / neither.wall, with.cpu / neither.cpu, sysid_only.wall / neither.wall);
     std::filesystem::remove_all(dir);
     globals.exit_code = kOk;
   });

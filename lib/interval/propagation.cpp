@@ -69,7 +69,7 @@ Propagator::Propagator(Eigen::Index nx, Eigen::Index m, Eigen::Index max_horizon
   model_.Tr = Eigen::MatrixXd::Zero(nx, nx);
   model_.Bc = Eigen::MatrixXd::Zero(nx, m);
   model_.Br = Eigen::MatrixXd::Zero(nx, m);
-  for (auto* M : {&absTc_, &phiTr_, &A1_0_, &A2_0_, &Mc_, &Abar_, &A1_, &A2_}) M->setZero(nx, nx);
+  for (auto* M : {&absTc_, &phiTr_, &A1_0_, &A2_0_, &Mc_, &A1_, &A2_}) M->setZero(nx, nx);
   for (auto* M : {&absBc_, &A3_, &A4_, &A5_}) M->setZero(nx, m);
   K_cache_.setZero(m, nx);
   mask_.assign(static_cast<std::size_t>(m), 0);

@@ -221,12 +221,19 @@ class Propagator {
                      double* s) const;
   /// Mĉ, A1, A2 for the current mask_ and K (proof steps 2 and 4).
   void rebuild(const Eigen::Ref<const Eigen::MatrixXd>& K);
+  template <int N>
+  void rebuild_columns(const Eigen::Ref<const Eigen::MatrixXd>& K);
   /// m̂ and rad' from the box [c ± r], the closed-loop matrices and the input rows (proof 3–4).
   template <class Inputs>
   void enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
                const Eigen::Ref<const Eigen::VectorXd>& c,
                const Eigen::Ref<const Eigen::VectorXd>& r, const Inputs& input,
                Eigen::Ref<Eigen::VectorXd> out_mid, Eigen::Ref<Eigen::VectorXd> out_rad) const;
+  template <int N, class Inputs>
+  void enclose_fixed(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
+                     const Eigen::Ref<const Eigen::VectorXd>& c,
+                     const Eigen::Ref<const Eigen::VectorXd>& r, const Inputs& input,
+                     Eigen::Ref<Eigen::VectorXd> out_mid, Eigen::Ref<Eigen::VectorXd> out_rad) const;
 
   Eigen::Index nx_, m_, max_horizon_;
   RoundingConstants rc_;
@@ -239,7 +246,7 @@ class Propagator {
   Eigen::MatrixXd A3_, A4_, A5_;  ///< φ|Bc|, φBr, ψ|Bc|
   // Closed-loop cache for (model, K, L).
   bool cache_valid_{false};
-  Eigen::MatrixXd K_cache_, Mc_, Abar_, A1_, A2_;
+  Eigen::MatrixXd K_cache_, Mc_, A1_, A2_;
   std::vector<char> mask_, cached_mask_;  ///< rows in L
   std::vector<InputRow> rows_;
   // Projection tube: column j is the enclosure of X_j.
@@ -322,22 +329,56 @@ inline void Propagator::saturated_box(Eigen::Index k, double lo, double hi, doub
 }
 
 inline void Propagator::rebuild(const Eigen::Ref<const Eigen::MatrixXd>& K) {
-  const Eigen::MatrixXd& Tc = model_.Tc;
-  const Eigen::MatrixXd& Bc = model_.Bc;
-  Mc_ = Tc;
-  Abar_ = absTc_;
-  for (Eigen::Index k = 0; k < m_; ++k) {
-    if (!mask_[static_cast<std::size_t>(k)]) continue;
-    for (Eigen::Index j = 0; j < nx_; ++j) {
-      const double kj = K(k, j);
-      Mc_.col(j) -= kj * Bc.col(k);
-      Abar_.col(j) += std::abs(kj) * absBc_.col(k);
-    }
+  // One pass over the columns: Mc(:, j) = Tc(:, j) − Σ_{k∈L} K(k, j) Bc(:, k) (k in order) and
+  // Ā(:, j) likewise, then A1(:, j) and A2(:, j). Compile-time sizes as in enclose.
+  switch (nx_) {
+    case 4: rebuild_columns<4>(K); break;
+    case 6: rebuild_columns<6>(K); break;
+    case 8: rebuild_columns<8>(K); break;
+    case 10: rebuild_columns<10>(K); break;
+    case 12: rebuild_columns<12>(K); break;
+    default:
+      for (Eigen::Index j = 0; j < nx_; ++j) {
+        Mc_.col(j) = model_.Tc.col(j);
+        A2_.col(j) = absTc_.col(j);  // Ā(:, j) until the last line
+        for (Eigen::Index k = 0; k < m_; ++k) {
+          if (!mask_[static_cast<std::size_t>(k)]) continue;
+          const double kj = K(k, j);
+          Mc_.col(j) -= kj * model_.Bc.col(k);
+          A2_.col(j) += std::abs(kj) * absBc_.col(k);
+        }
+        A1_.col(j) = rc_.phi * Mc_.col(j).cwiseAbs();
+        A2_.col(j) = phiTr_.col(j) + rc_.psi * A2_.col(j);
+      }
+      break;
   }
-  A1_ = rc_.phi * Mc_.cwiseAbs();
-  A2_ = phiTr_ + rc_.psi * Abar_;
   std::copy(mask_.begin(), mask_.end(), cached_mask_.begin());
   cache_valid_ = true;
+}
+
+template <int N>
+void Propagator::rebuild_columns(const Eigen::Ref<const Eigen::MatrixXd>& K) {
+  using Col = Eigen::Array<double, N, 1>;
+  using ColMap = Eigen::Map<const Col>;
+  using ColOut = Eigen::Map<Col>;
+  constexpr Eigen::Index n = N;
+  const double* tc = model_.Tc.data();
+  const double* bc = model_.Bc.data();
+  const double* atc = absTc_.data();
+  const double* abc = absBc_.data();
+  const double* ptr = phiTr_.data();
+  for (Eigen::Index j = 0; j < n; ++j) {
+    Col mc = ColMap(tc + j * n), ab = ColMap(atc + j * n);
+    for (Eigen::Index k = 0; k < m_; ++k) {
+      if (!mask_[static_cast<std::size_t>(k)]) continue;
+      const double kj = K(k, j);
+      mc -= kj * ColMap(bc + k * n);
+      ab += std::abs(kj) * ColMap(abc + k * n);
+    }
+    ColOut(Mc_.data() + j * n) = mc;
+    ColOut(A1_.data() + j * n) = rc_.phi * mc.abs();
+    ColOut(A2_.data() + j * n) = ColMap(ptr + j * n) + rc_.psi * ab;
+  }
 }
 
 template <class Inputs>
@@ -351,6 +392,22 @@ void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
   // argument above needs (it holds for any summation order, with or without fused multiply-add).
   // Written out rather than as three Eigen matrix-vector products: at these sizes (nx ~ 4..16)
   // the products' dispatch cost more than the arithmetic.
+  // Compile-time sizes for the usual tasks (MSD: nx = 4, 6, 8; the quadrotor stages up to 12):
+  // the same operations in the same order, with the sums kept in registers.
+  switch (nx_) {
+    case 2: return enclose_fixed<2>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 3: return enclose_fixed<3>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 4: return enclose_fixed<4>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 5: return enclose_fixed<5>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 6: return enclose_fixed<6>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 7: return enclose_fixed<7>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 8: return enclose_fixed<8>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 9: return enclose_fixed<9>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 10: return enclose_fixed<10>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 11: return enclose_fixed<11>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 12: return enclose_fixed<12>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    default: break;
+  }
   const Eigen::Index n = nx_;
   const double* __restrict cp = c.data();
   const double* __restrict rp = r.data();
@@ -382,6 +439,34 @@ void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
     scale += w.mag + w.abs;
   }
   for (Eigen::Index i = 0; i < n; ++i) orad[i] += rc_.eta * scale;
+}
+
+template <int N, class Inputs>
+void Propagator::enclose_fixed(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
+                               const Eigen::MatrixXd& A2, const Eigen::Ref<const Eigen::VectorXd>& c,
+                               const Eigen::Ref<const Eigen::VectorXd>& r, const Inputs& input,
+                               Eigen::Ref<Eigen::VectorXd> out_mid,
+                               Eigen::Ref<Eigen::VectorXd> out_rad) const {
+  using Col = Eigen::Array<double, N, 1>;
+  using ColMap = Eigen::Map<const Col>;
+  Col om = Col::Zero(), orad = Col::Zero();
+  double scale = 1.0;
+  for (int j = 0; j < N; ++j) {
+    const double cj = c(j), rj = r(j), crj = std::abs(cj) + rj;
+    scale += crj;
+    om += ColMap(Mc.data() + j * N) * cj;
+    orad += ColMap(A1.data() + j * N) * rj + ColMap(A2.data() + j * N) * crj;
+  }
+  for (Eigen::Index k = 0; k < m_; ++k) {
+    const InputRow w = input(k);
+    om += ColMap(model_.Bc.data() + k * N) * w.mid;
+    orad += ColMap(A3_.data() + k * N) * w.rad + ColMap(A4_.data() + k * N) * w.mag +
+            ColMap(A5_.data() + k * N) * w.abs;
+    scale += w.mag + w.abs;
+  }
+  orad += rc_.eta * scale;
+  out_mid = om.matrix();
+  out_rad = orad.matrix();
 }
 
 inline void Propagator::step(const Eigen::Ref<const Eigen::VectorXd>& x_mid,
