@@ -669,6 +669,66 @@ TEST_CASE("project: visits, early stop, caching of the closed loop", "[interval]
         1e-12 * (1.0 + expect_mid.cwiseAbs().maxCoeff()));
 }
 
+TEST_CASE("the compile-time-size projection agrees with the run-time-size loop", "[interval]") {
+  // nx = 2..12 take compile-time-size code (enclose, and rebuild for even nx); nx = 14 the
+  // run-time-size loops. The same system padded with 14 − nx decoupled zero states (zero
+  // dynamics, input, gain and box) has the same enclosure on its first nx states up to the
+  // rounding inflation, whose constants grow with nx (γ_k, k = 2nx + 3m + 8): a relative 1e-12
+  // separates that from any indexing error.
+  scl::Rng rng(7);
+  constexpr Index kPadded = 14;
+  int compared = 0, saturating = 0;
+  for (Index nx = 2; nx <= 12; ++nx) {
+    for (int rep = 0; rep < 3; ++rep) {
+      const Index m = 1 + rep;
+      const MatrixXd Bc = normal_matrix(rng, nx, m, 0.5), K = normal_matrix(rng, m, nx, 0.4);
+      const MatrixXd Tc = contraction(rng, nx, 0.9) + Bc * K;
+      const IntervalModel model{Tc, radius_matrix(rng, Tc, 1e-2, 0.2), Bc, radius_matrix(rng, Bc, 1e-2, 0.2)};
+      const VectorXd c = VectorXd(normal_matrix(rng, nx, 1, 1.0)), r = VectorXd::Constant(nx, 0.02);
+      const VectorXd em = VectorXd::Constant(m, 0.01), er = VectorXd::Constant(m, 0.02);
+      const double bound = rep == 0 ? kInf : 0.4 * (K * c).cwiseAbs().maxCoeff();
+      const VectorXd lo = VectorXd::Constant(m, -bound), hi = VectorXd::Constant(m, bound);
+
+      Propagator small(nx, m, kHorizon);
+      small.set_model(model);
+      small.set_bounds(lo, hi);
+      IntervalModel padded{MatrixXd::Zero(kPadded, kPadded), MatrixXd::Zero(kPadded, kPadded),
+                           MatrixXd::Zero(kPadded, m), MatrixXd::Zero(kPadded, m)};
+      padded.Tc.topLeftCorner(nx, nx) = model.Tc;
+      padded.Tr.topLeftCorner(nx, nx) = model.Tr;
+      padded.Bc.topRows(nx) = model.Bc;
+      padded.Br.topRows(nx) = model.Br;
+      MatrixXd Kp = MatrixXd::Zero(m, kPadded);
+      Kp.leftCols(nx) = K;
+      VectorXd cp = VectorXd::Zero(kPadded), rp = VectorXd::Zero(kPadded);
+      cp.head(nx) = c;
+      rp.head(nx) = r;
+      Propagator large(kPadded, m, kHorizon);
+      large.set_model(padded);
+      large.set_bounds(lo, hi);
+
+      const auto all = [](int, const auto&, const auto&) { return true; };
+      REQUIRE(small.project(K, em, er, c, r, kHorizon, all) == kHorizon);
+      const int small_rebuilds = small.last_rebuilds();
+      REQUIRE(large.project(Kp, em, er, cp, rp, kHorizon, all) == kHorizon);
+      if (small_rebuilds > 1) ++saturating;
+      CHECK(large.last_rebuilds() == small_rebuilds);
+      for (int j = 1; j <= kHorizon; ++j) {
+        const VectorXd dm = small.mid(j) - large.mid(j).head(nx);
+        const VectorXd dr = small.rad(j) - large.rad(j).head(nx);
+        const double scale = 1.0 + small.mid(j).cwiseAbs().maxCoeff() + small.rad(j).maxCoeff();
+        INFO("nx " << nx << ", m " << m << ", step " << j);
+        CHECK(dm.cwiseAbs().maxCoeff() <= 1e-12 * scale);
+        CHECK(dr.cwiseAbs().maxCoeff() <= 1e-12 * scale);
+        CHECK(small.rad(j).minCoeff() > 0.0);
+      }
+      ++compared;
+    }
+  }
+  CHECK(compared == 33);
+  CHECK(saturating >= 5);  // the saturated branches and rebuilds are compared too
+}
+
 TEST_CASE("bad input is rejected", "[interval]") {
   CHECK_THROWS_AS(Propagator(0, 1, 5), std::invalid_argument);
   CHECK_THROWS_AS(Propagator(2, -1, 5), std::invalid_argument);
