@@ -337,6 +337,8 @@ inline void Propagator::rebuild(const Eigen::Ref<const Eigen::MatrixXd>& K) {
     case 8: rebuild_columns<8>(K); break;
     case 10: rebuild_columns<10>(K); break;
     case 12: rebuild_columns<12>(K); break;
+    case 14: rebuild_columns<14>(K); break;
+    case 16: rebuild_columns<16>(K); break;
     default:
       for (Eigen::Index j = 0; j < nx_; ++j) {
         Mc_.col(j) = model_.Tc.col(j);
@@ -392,8 +394,8 @@ void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
   // argument above needs (it holds for any summation order, with or without fused multiply-add).
   // Written out rather than as three Eigen matrix-vector products: at these sizes (nx ~ 4..16)
   // the products' dispatch cost more than the arithmetic.
-  // Compile-time sizes for the usual tasks (MSD: nx = 4, 6, 8; the quadrotor stages up to 12):
-  // the same operations in the same order, with the sums kept in registers.
+  // Compile-time sizes for the usual tasks (MSD: nx = 4, 6, 8; the quadrotor's safe stages: 14,
+  // 8 states and 6 references): the same operations in the same order, the sums in registers.
   switch (nx_) {
     case 2: return enclose_fixed<2>(Mc, A1, A2, c, r, input, out_mid, out_rad);
     case 3: return enclose_fixed<3>(Mc, A1, A2, c, r, input, out_mid, out_rad);
@@ -406,6 +408,8 @@ void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
     case 10: return enclose_fixed<10>(Mc, A1, A2, c, r, input, out_mid, out_rad);
     case 11: return enclose_fixed<11>(Mc, A1, A2, c, r, input, out_mid, out_rad);
     case 12: return enclose_fixed<12>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 14: return enclose_fixed<14>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 16: return enclose_fixed<16>(Mc, A1, A2, c, r, input, out_mid, out_rad);
     default: break;
   }
   const Eigen::Index n = nx_;

@@ -670,15 +670,16 @@ TEST_CASE("project: visits, early stop, caching of the closed loop", "[interval]
 }
 
 TEST_CASE("the compile-time-size projection agrees with the run-time-size loop", "[interval]") {
-  // nx = 2..12 take compile-time-size code (enclose, and rebuild for even nx); nx = 14 the
-  // run-time-size loops. The same system padded with 14 − nx decoupled zero states (zero
+  // nx = 2..12, 14 and 16 take compile-time-size code (enclose, and rebuild for even nx);
+  // nx = 17 the run-time-size loops. The same system padded with 17 − nx decoupled zero states (zero
   // dynamics, input, gain and box) has the same enclosure on its first nx states up to the
-  // rounding inflation, whose constants grow with nx (γ_k, k = 2nx + 3m + 8): a relative 1e-12
-  // separates that from any indexing error.
+  // rounding inflation, whose constants grow with nx (γ_k, k = 2nx + 3m + 8; a relative ~1e-14
+  // per step, compounded where saturated tubes grow): a relative 1e-10 separates that from any
+  // indexing error.
   scl::Rng rng(7);
-  constexpr Index kPadded = 14;
+  constexpr Index kPadded = 17;
   int compared = 0, saturating = 0;
-  for (Index nx = 2; nx <= 12; ++nx) {
+  for (Index nx = 2; nx <= 16; ++nx) {
     for (int rep = 0; rep < 3; ++rep) {
       const Index m = 1 + rep;
       const MatrixXd Bc = normal_matrix(rng, nx, m, 0.5), K = normal_matrix(rng, m, nx, 0.4);
@@ -718,14 +719,14 @@ TEST_CASE("the compile-time-size projection agrees with the run-time-size loop",
         const VectorXd dr = small.rad(j) - large.rad(j).head(nx);
         const double scale = 1.0 + small.mid(j).cwiseAbs().maxCoeff() + small.rad(j).maxCoeff();
         INFO("nx " << nx << ", m " << m << ", step " << j);
-        CHECK(dm.cwiseAbs().maxCoeff() <= 1e-12 * scale);
-        CHECK(dr.cwiseAbs().maxCoeff() <= 1e-12 * scale);
+        CHECK(dm.cwiseAbs().maxCoeff() <= 1e-10 * scale);
+        CHECK(dr.cwiseAbs().maxCoeff() <= 1e-10 * scale);
         CHECK(small.rad(j).minCoeff() > 0.0);
       }
       ++compared;
     }
   }
-  CHECK(compared == 33);
+  CHECK(compared == 45);
   CHECK(saturating >= 5);  // the saturated branches and rebuilds are compared too
 }
 
