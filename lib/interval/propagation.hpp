@@ -469,8 +469,8 @@ void Propagator::enclose_fixed(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd&
     scale += w.mag + w.abs;
   }
   orad += rc_.eta * scale;
-  out_mid = om.matrix();
-  out_rad = orad.matrix();
+  Eigen::Map<Col>(out_mid.data()) = om;  // fixed-size stores (an assignment to the Ref is a memcpy call)
+  Eigen::Map<Col>(out_rad.data()) = orad;
 }
 
 inline void Propagator::step(const Eigen::Ref<const Eigen::VectorXd>& x_mid,
