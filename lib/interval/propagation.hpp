@@ -335,10 +335,6 @@ inline void Propagator::rebuild(const Eigen::Ref<const Eigen::MatrixXd>& K) {
     case 4: rebuild_columns<4>(K); break;
     case 6: rebuild_columns<6>(K); break;
     case 8: rebuild_columns<8>(K); break;
-    case 10: rebuild_columns<10>(K); break;
-    case 12: rebuild_columns<12>(K); break;
-    case 14: rebuild_columns<14>(K); break;
-    case 16: rebuild_columns<16>(K); break;
     default:
       for (Eigen::Index j = 0; j < nx_; ++j) {
         Mc_.col(j) = model_.Tc.col(j);
@@ -394,8 +390,10 @@ void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
   // argument above needs (it holds for any summation order, with or without fused multiply-add).
   // Written out rather than as three Eigen matrix-vector products: at these sizes (nx ~ 4..16)
   // the products' dispatch cost more than the arithmetic.
-  // Compile-time sizes for the usual tasks (MSD: nx = 4, 6, 8; the quadrotor's safe stages: 14,
-  // 8 states and 6 references): the same operations in the same order, the sums in registers.
+  // Compile-time sizes up to nx = 8 (the MSD tasks: 4, 6, 8): the same operations in the same
+  // order, the sums in registers. Not beyond: at nx = 14 (the quadrotor's safe stages) Eigen's
+  // fixed-size column operations are no longer inlined and cost more than the run-time loop
+  // (callgrind, quadrotor safe curriculum: 8.1e9 instructions against 6.8e9).
   switch (nx_) {
     case 2: return enclose_fixed<2>(Mc, A1, A2, c, r, input, out_mid, out_rad);
     case 3: return enclose_fixed<3>(Mc, A1, A2, c, r, input, out_mid, out_rad);
@@ -404,12 +402,6 @@ void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
     case 6: return enclose_fixed<6>(Mc, A1, A2, c, r, input, out_mid, out_rad);
     case 7: return enclose_fixed<7>(Mc, A1, A2, c, r, input, out_mid, out_rad);
     case 8: return enclose_fixed<8>(Mc, A1, A2, c, r, input, out_mid, out_rad);
-    case 9: return enclose_fixed<9>(Mc, A1, A2, c, r, input, out_mid, out_rad);
-    case 10: return enclose_fixed<10>(Mc, A1, A2, c, r, input, out_mid, out_rad);
-    case 11: return enclose_fixed<11>(Mc, A1, A2, c, r, input, out_mid, out_rad);
-    case 12: return enclose_fixed<12>(Mc, A1, A2, c, r, input, out_mid, out_rad);
-    case 14: return enclose_fixed<14>(Mc, A1, A2, c, r, input, out_mid, out_rad);
-    case 16: return enclose_fixed<16>(Mc, A1, A2, c, r, input, out_mid, out_rad);
     default: break;
   }
   const Eigen::Index n = nx_;
