@@ -330,7 +330,10 @@ inline void Propagator::saturated_box(Eigen::Index k, double lo, double hi, doub
 
 inline void Propagator::rebuild(const Eigen::Ref<const Eigen::MatrixXd>& K) {
   // One pass over the columns: Mc(:, j) = Tc(:, j) − Σ_{k∈L} K(k, j) Bc(:, k) (k in order) and
-  // Ā(:, j) likewise, then A1(:, j) and A2(:, j). Compile-time sizes as in enclose.
+  // Ā(:, j) likewise, then A1(:, j) and A2(:, j). Compile-time sizes for the MSD tasks (4, 6, 8),
+  // the same operations in the same order as the loop below. The two are kept apart on purpose:
+  // one body for both (Maps into Mc_ and A2_ for run-time sizes) cost 50 % more per rebuild at
+  // nx = 8 and 10 % at nx = 7 and 14 (microbenchmark, best of 7).
   switch (nx_) {
     case 4: rebuild_columns<4>(K); break;
     case 6: rebuild_columns<6>(K); break;

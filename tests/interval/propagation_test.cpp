@@ -671,8 +671,9 @@ TEST_CASE("project: visits, early stop, caching of the closed loop", "[interval]
 
 TEST_CASE("the compile-time-size projection agrees with the run-time-size loop", "[interval]") {
   // nx = 2..8 take compile-time-size code (enclose, and rebuild for nx = 4, 6, 8); larger nx
-  // and the padded nx = 17 the run-time-size loops. The same system padded with 17 − nx decoupled zero states (zero
-  // dynamics, input, gain and box) has the same enclosure on its first nx states up to the
+  // and the padded nx = 17 the run-time-size loops. The same system padded with 17 − nx
+  // decoupled zero states (zero dynamics, input, gain and box) has the same enclosure on its
+  // first nx states up to the
   // rounding inflation, whose constants grow with nx (γ_k, k = 2nx + 3m + 8; a relative ~1e-14
   // per step, compounded where saturated tubes grow): a relative 1e-10 separates that from any
   // indexing error.
