@@ -452,6 +452,9 @@ experiment::SafetySpec read_safety(const Field& f, const Signals& sig,
                        "keep_excitation", "excitation_sigmas", "noise_in_initial", "noise_sigmas",
                        "include_supervisor", "model_backup", "model_backup_every", "last_resort",
                        "excite_last_resort"});
+  if (sig.inputs.size() > 63)
+    f.fail("the sherpa filter supports at most 63 plant inputs, got " +
+           std::to_string(sig.inputs.size()));
   experiment::SherpaSpec s;
   const Field restricted = m.need("restricted");
   s.restricted = read_names(restricted);

@@ -62,6 +62,9 @@ Propagator::Propagator(Eigen::Index nx, Eigen::Index m, Eigen::Index max_horizon
     throw std::invalid_argument(
         "interval::Propagator: need nx >= 1, m >= 0, max_horizon >= 0; got " + std::to_string(nx) +
         ", " + std::to_string(m) + ", " + std::to_string(max_horizon));
+  if (m > 63)
+    throw std::invalid_argument("interval::Propagator: at most 63 inputs (the set of unsaturated "
+                                "rows is a 64-bit mask); got " + std::to_string(m));
   rc_ = rounding_constants(nx, m);
   u_lo_ = Eigen::VectorXd::Constant(m, -std::numeric_limits<double>::infinity());
   u_hi_ = Eigen::VectorXd::Constant(m, std::numeric_limits<double>::infinity());
@@ -69,11 +72,17 @@ Propagator::Propagator(Eigen::Index nx, Eigen::Index m, Eigen::Index max_horizon
   model_.Tr = Eigen::MatrixXd::Zero(nx, nx);
   model_.Bc = Eigen::MatrixXd::Zero(nx, m);
   model_.Br = Eigen::MatrixXd::Zero(nx, m);
-  for (auto* M : {&absTc_, &phiTr_, &A1_0_, &A2_0_, &Mc_, &A1_, &A2_}) M->setZero(nx, nx);
+  for (auto* M : {&absTc_, &phiTr_, &A1_0_, &A2_0_}) M->setZero(nx, nx);
   for (auto* M : {&absBc_, &A3_, &A4_, &A5_}) M->setZero(nx, m);
-  K_cache_.setZero(m, nx);
-  mask_.assign(static_cast<std::size_t>(m), 0);
-  cached_mask_.assign(static_cast<std::size_t>(m), 0);
+  gains_.resize(kGainSlots);
+  for (GainSlot& g : gains_) {
+    g.K.setZero(m, nx);
+    g.Kt.setZero(nx, m);
+    g.absKt.setZero(nx, m);
+  }
+  loops_.resize(kLoopSlots);
+  for (LoopSlot& l : loops_)
+    for (auto* M : {&l.Mc, &l.A1, &l.A2}) M->setZero(nx, nx);
   rows_.assign(static_cast<std::size_t>(m), InputRow{0.0, 0.0, 0.0, 0.0});
   tube_mid_.setZero(nx, max_horizon + 1);
   tube_rad_.setZero(nx, max_horizon + 1);
@@ -102,7 +111,7 @@ void Propagator::set_model(const IntervalModel& model) {
   A4_ = rc_.phi * model_.Br;
   A5_ = rc_.psi * absBc_;
   has_model_ = true;
-  cache_valid_ = false;
+  for (LoopSlot& l : loops_) l.gain = 0;  // the closed loops depend on the model; |K| does not
 }
 
 void Propagator::set_bounds(const Eigen::VectorXd& u_lo, const Eigen::VectorXd& u_hi) {

@@ -195,9 +195,17 @@ class Propagator {
   /// Enclosure of X_j from the last project(), j = 0 (the initial box) .. steps computed.
   Eigen::MatrixXd::ConstColXpr mid(Eigen::Index j) const { return tube_mid_.col(j); }
   Eigen::MatrixXd::ConstColXpr rad(Eigen::Index j) const { return tube_rad_.col(j); }
-  /// Times the last project() rebuilt its closed-loop matrices (the set L of unsaturated rows
-  /// changed, or K or the model differ from the previous call).
+  /// Times the last project() computed closed-loop matrices Mĉ, A1, A2. They are cached per gain
+  /// (bit pattern of K) and set L of unsaturated rows until the next set_model(), for up to
+  /// kGainSlots gains and kLoopSlots (gain, L) pairs (least recently used replaced); L = ∅ needs
+  /// none (Mĉ = Tc). A cached matrix is the one a rebuild would give, bit for bit.
   int last_rebuilds() const { return last_rebuilds_; }
+  /// Steps of the last project() at which L differed from the step before (the first step
+  /// counts): how often saturation switched the closed loop, cached or not.
+  int last_switches() const { return last_switches_; }
+
+  static constexpr int kGainSlots = 16;  ///< gains whose |K| and closed loops are cached
+  static constexpr int kLoopSlots = 32;  ///< cached (gain, L) closed loops
 
  private:
   struct InputRow {
@@ -212,17 +220,39 @@ class Propagator {
   void check_policy(const char* where, const Eigen::Ref<const Eigen::MatrixXd>& K,
                     const Eigen::Ref<const Eigen::VectorXd>& e_mid,
                     const Eigen::Ref<const Eigen::VectorXd>& e_rad) const;
+  /// A gain seen by project(): its bits (for lookup) and row k of K and of |K| as column k of
+  /// Kt, absKt (contiguous).
+  struct GainSlot {
+    std::uint64_t id{0};  ///< 0: empty; otherwise unique over the Propagator's life
+    std::uint64_t hash{0}, used{0};
+    Eigen::MatrixXd K, Kt, absKt;
+  };
+  /// Mĉ, A1, A2 of one gain and one set L (bit k: row k in L).
+  struct LoopSlot {
+    std::uint64_t gain{0};  ///< GainSlot::id; 0: empty
+    std::uint64_t mask{0}, used{0};
+    Eigen::MatrixXd Mc, A1, A2;
+  };
+  struct LoopRef {
+    const Eigen::MatrixXd *Mc, *A1, *A2;
+  };
+
   /// Rigorous [lo, hi] ∋ e_k − K_k X for every X ∈ [c ± r], e_k ∈ [em ± er] (proof step 1).
-  void presaturation(const Eigen::Ref<const Eigen::MatrixXd>& K, Eigen::Index k, double em,
-                     double er, const Eigen::Ref<const Eigen::VectorXd>& c,
-                     const Eigen::Ref<const Eigen::VectorXd>& r, double* lo, double* hi) const;
+  /// kr[j * ks] = K(k, j); akr[j] = |K(k, j)| if Abs, else computed.
+  template <bool Abs>
+  void presaturation(const double* kr, Eigen::Index ks, const double* akr, double em, double er,
+                     const double* c, const double* r, double* lo, double* hi) const;
+  /// The slot of K (inserted, least recently used replaced, if new). Does not allocate.
+  GainSlot& gain_slot(const Eigen::Ref<const Eigen::MatrixXd>& K);
+  /// The closed loop of gain g for the set L = mask (computed if not cached).
+  LoopRef closed_loop(const GainSlot& g, std::uint64_t mask);
   /// [w ± s] ⊇ [a, b] = [sat(lo), sat(hi)] on row k.
   void saturated_box(Eigen::Index k, double lo, double hi, double* a, double* b, double* w,
                      double* s) const;
-  /// Mĉ, A1, A2 for the current mask_ and K (proof steps 2 and 4).
-  void rebuild(const Eigen::Ref<const Eigen::MatrixXd>& K);
+  /// Mĉ, A1, A2 of gain g (K^T in g.Kt) for L = mask, into out (proof steps 2 and 4).
+  void rebuild(const GainSlot& g, std::uint64_t mask, LoopSlot* out) const;
   template <int N>
-  void rebuild_columns(const Eigen::Ref<const Eigen::MatrixXd>& K);
+  void rebuild_columns(const GainSlot& g, std::uint64_t mask, LoopSlot* out) const;
   /// m̂ and rad' from the box [c ± r], the closed-loop matrices and the input rows (proof 3–4).
   template <class Inputs>
   void enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
@@ -244,14 +274,14 @@ class Propagator {
   Eigen::MatrixXd absTc_, absBc_, phiTr_;
   Eigen::MatrixXd A1_0_, A2_0_;   ///< A1, A2 for L = ∅ (Mĉ = Tc): step()
   Eigen::MatrixXd A3_, A4_, A5_;  ///< φ|Bc|, φBr, ψ|Bc|
-  // Closed-loop cache for (model, K, L).
-  bool cache_valid_{false};
-  Eigen::MatrixXd K_cache_, Mc_, A1_, A2_;
-  std::vector<char> mask_, cached_mask_;  ///< rows in L
+  // Closed-loop cache for (model, K, L); emptied by set_model.
+  std::vector<GainSlot> gains_;
+  std::vector<LoopSlot> loops_;
+  std::uint64_t clock_{0}, next_gain_id_{1};
   std::vector<InputRow> rows_;
   // Projection tube: column j is the enclosure of X_j.
   Eigen::MatrixXd tube_mid_, tube_rad_;
-  int last_rebuilds_{0};
+  int last_rebuilds_{0}, last_switches_{0};
 };
 
 // ---- hot path (inline so that every caller's allocation checks see it) ----
@@ -298,17 +328,17 @@ inline void Propagator::check_policy(const char* where, const Eigen::Ref<const E
     detail::throw_invalid(std::string(where) + ": e_rad must be >= 0");
 }
 
-inline void Propagator::presaturation(const Eigen::Ref<const Eigen::MatrixXd>& K, Eigen::Index k,
-                                      double em, double er,
-                                      const Eigen::Ref<const Eigen::VectorXd>& c,
-                                      const Eigen::Ref<const Eigen::VectorXd>& r, double* lo,
-                                      double* hi) const {
+template <bool Abs>
+inline void Propagator::presaturation(const double* kr, Eigen::Index ks, const double* akr,
+                                      double em, double er, const double* c, const double* r,
+                                      double* lo, double* hi) const {
   double p = em, q = er, P = std::abs(em);
   for (Eigen::Index j = 0; j < nx_; ++j) {
-    const double kj = K(k, j);
-    p -= kj * c(j);
-    q += std::abs(kj) * r(j);
-    P += std::abs(kj) * std::abs(c(j));
+    const double kj = kr[j * ks];
+    const double ak = Abs ? akr[j] : std::abs(kj);
+    p -= kj * c[j];
+    q += ak * r[j];
+    P += ak * std::abs(c[j]);
   }
   const double d = (rc_.phi * q + rc_.psi * P) + rc_.eta;
   *lo = next_down(p - d);
@@ -328,37 +358,97 @@ inline void Propagator::saturated_box(Eigen::Index k, double lo, double hi, doub
   *s = std::max(next_up(*b - *w), next_up(*w - *a));
 }
 
-inline void Propagator::rebuild(const Eigen::Ref<const Eigen::MatrixXd>& K) {
+inline Propagator::GainSlot& Propagator::gain_slot(const Eigen::Ref<const Eigen::MatrixXd>& K) {
+  // FNV-1a over the bit patterns: equal bits, equal matrices (exact reuse, also of -0 and NaN).
+  std::uint64_t h = 1469598103934665603ULL;
+  for (Eigen::Index j = 0; j < nx_; ++j)
+    for (Eigen::Index k = 0; k < m_; ++k) {
+      std::uint64_t b;
+      const double v = K(k, j);
+      std::memcpy(&b, &v, sizeof b);
+      h = (h ^ b) * 1099511628211ULL;
+    }
+  const auto same = [&](const GainSlot& g) {
+    for (Eigen::Index j = 0; j < nx_; ++j)
+      for (Eigen::Index k = 0; k < m_; ++k) {
+        const double a = K(k, j), b = g.K(k, j);
+        if (std::memcmp(&a, &b, sizeof a) != 0) return false;
+      }
+    return true;
+  };
+  GainSlot* victim = &gains_[0];
+  for (GainSlot& g : gains_) {
+    if (g.id != 0 && g.hash == h && same(g)) {
+      g.used = ++clock_;
+      return g;
+    }
+    if (g.used < victim->used) victim = &g;
+  }
+  GainSlot& g = *victim;
+  g.id = next_gain_id_++;
+  g.hash = h;
+  g.used = ++clock_;
+  for (Eigen::Index j = 0; j < nx_; ++j)
+    for (Eigen::Index k = 0; k < m_; ++k) {
+      g.K(k, j) = g.Kt(j, k) = K(k, j);
+      g.absKt(j, k) = std::abs(K(k, j));
+    }
+  return g;
+}
+
+inline Propagator::LoopRef Propagator::closed_loop(const GainSlot& g, std::uint64_t mask) {
+  if (mask == 0) return {&model_.Tc, &A1_0_, &A2_0_};  // L = ∅: exactly what a rebuild gives
+  // The first empty slot, else the least recently used: after set_model() the slots fill from
+  // the front, so the matrices in use stay in few cache lines.
+  LoopSlot* victim = nullptr;
+  for (LoopSlot& l : loops_) {
+    if (l.gain == g.id && l.mask == mask) {
+      l.used = ++clock_;
+      return {&l.Mc, &l.A1, &l.A2};
+    }
+    if (l.gain == 0) {
+      if (victim == nullptr || victim->gain != 0) victim = &l;
+    } else if (victim == nullptr || (victim->gain != 0 && l.used < victim->used)) {
+      victim = &l;
+    }
+  }
+  rebuild(g, mask, victim);
+  ++last_rebuilds_;
+  victim->gain = g.id;
+  victim->mask = mask;
+  victim->used = ++clock_;
+  return {&victim->Mc, &victim->A1, &victim->A2};
+}
+
+inline void Propagator::rebuild(const GainSlot& g, std::uint64_t mask, LoopSlot* out) const {
   // One pass over the columns: Mc(:, j) = Tc(:, j) − Σ_{k∈L} K(k, j) Bc(:, k) (k in order) and
   // Ā(:, j) likewise, then A1(:, j) and A2(:, j). Compile-time sizes for the MSD tasks (4, 6, 8),
   // the same operations in the same order as the loop below. The two are kept apart on purpose:
-  // one body for both (Maps into Mc_ and A2_ for run-time sizes) cost 50 % more per rebuild at
+  // one body for both (Maps into Mc and A2 for run-time sizes) cost 50 % more per rebuild at
   // nx = 8 and 10 % at nx = 7 and 14 (microbenchmark, best of 7).
   switch (nx_) {
-    case 4: rebuild_columns<4>(K); break;
-    case 6: rebuild_columns<6>(K); break;
-    case 8: rebuild_columns<8>(K); break;
-    default:
-      for (Eigen::Index j = 0; j < nx_; ++j) {
-        Mc_.col(j) = model_.Tc.col(j);
-        A2_.col(j) = absTc_.col(j);  // Ā(:, j) until the last line
-        for (Eigen::Index k = 0; k < m_; ++k) {
-          if (!mask_[static_cast<std::size_t>(k)]) continue;
-          const double kj = K(k, j);
-          Mc_.col(j) -= kj * model_.Bc.col(k);
-          A2_.col(j) += std::abs(kj) * absBc_.col(k);
-        }
-        A1_.col(j) = rc_.phi * Mc_.col(j).cwiseAbs();
-        A2_.col(j) = phiTr_.col(j) + rc_.psi * A2_.col(j);
-      }
-      break;
+    case 4: return rebuild_columns<4>(g, mask, out);
+    case 6: return rebuild_columns<6>(g, mask, out);
+    case 8: return rebuild_columns<8>(g, mask, out);
+    default: break;
   }
-  std::copy(mask_.begin(), mask_.end(), cached_mask_.begin());
-  cache_valid_ = true;
+  Eigen::MatrixXd &Mc = out->Mc, &A1 = out->A1, &A2 = out->A2;
+  for (Eigen::Index j = 0; j < nx_; ++j) {
+    Mc.col(j) = model_.Tc.col(j);
+    A2.col(j) = absTc_.col(j);  // Ā(:, j) until the last line
+    for (Eigen::Index k = 0; k < m_; ++k) {
+      if (!((mask >> k) & 1U)) continue;
+      const double kj = g.Kt(j, k);
+      Mc.col(j) -= kj * model_.Bc.col(k);
+      A2.col(j) += std::abs(kj) * absBc_.col(k);
+    }
+    A1.col(j) = rc_.phi * Mc.col(j).cwiseAbs();
+    A2.col(j) = phiTr_.col(j) + rc_.psi * A2.col(j);
+  }
 }
 
 template <int N>
-void Propagator::rebuild_columns(const Eigen::Ref<const Eigen::MatrixXd>& K) {
+void Propagator::rebuild_columns(const GainSlot& g, std::uint64_t mask, LoopSlot* out) const {
   using Col = Eigen::Array<double, N, 1>;
   using ColMap = Eigen::Map<const Col>;
   using ColOut = Eigen::Map<Col>;
@@ -371,14 +461,14 @@ void Propagator::rebuild_columns(const Eigen::Ref<const Eigen::MatrixXd>& K) {
   for (Eigen::Index j = 0; j < n; ++j) {
     Col mc = ColMap(tc + j * n), ab = ColMap(atc + j * n);
     for (Eigen::Index k = 0; k < m_; ++k) {
-      if (!mask_[static_cast<std::size_t>(k)]) continue;
-      const double kj = K(k, j);
+      if (!((mask >> k) & 1U)) continue;
+      const double kj = g.Kt(j, k);
       mc -= kj * ColMap(bc + k * n);
       ab += std::abs(kj) * ColMap(abc + k * n);
     }
-    ColOut(Mc_.data() + j * n) = mc;
-    ColOut(A1_.data() + j * n) = rc_.phi * mc.abs();
-    ColOut(A2_.data() + j * n) = ColMap(ptr + j * n) + rc_.psi * ab;
+    ColOut(out->Mc.data() + j * n) = mc;
+    ColOut(out->A1.data() + j * n) = rc_.phi * mc.abs();
+    ColOut(out->A2.data() + j * n) = ColMap(ptr + j * n) + rc_.psi * ab;
   }
 }
 
@@ -523,7 +613,8 @@ inline void Propagator::policy_input(const Eigen::Ref<const Eigen::MatrixXd>& K,
     detail::throw_invalid(std::string(kWhere) + ": u_mid overlaps u_rad");
   for (Eigen::Index k = 0; k < m_; ++k) {
     double lo, hi, a, b;
-    presaturation(K, k, e_mid(k), e_rad(k), x_mid, x_rad, &lo, &hi);
+    presaturation<false>(K.data() + k, K.outerStride(), nullptr, e_mid(k), e_rad(k),
+                         x_mid.data(), x_rad.data(), &lo, &hi);
     saturated_box(k, lo, hi, &a, &b, &u_mid(k), &u_rad(k));
   }
 }
@@ -542,24 +633,27 @@ int Propagator::project(const Eigen::Ref<const Eigen::MatrixXd>& K,
   if (horizon < 0 || horizon > max_horizon_)
     detail::throw_invalid(std::string(kWhere) + ": horizon " + std::to_string(horizon) +
                           " outside [0, " + std::to_string(max_horizon_) + "]");
-  if (!cache_valid_ || K_cache_ != K) {
-    cache_valid_ = false;
-    K_cache_ = K;
-  }
+  const GainSlot& g = gain_slot(K);
   last_rebuilds_ = 0;
+  last_switches_ = 0;
   tube_mid_.col(0) = x_mid;
   tube_rad_.col(0) = x_rad;
+  const Eigen::Index n = nx_;
+  const double* __restrict kt = g.Kt.data();
+  const double* __restrict akt = g.absKt.data();
+  std::uint64_t in_use = ~std::uint64_t{0};  // no L yet (a mask has at most 64 bits set)
+  LoopRef loop{nullptr, nullptr, nullptr};
   int done = 0;
   for (int j = 1; j <= horizon; ++j) {
-    const Eigen::Ref<const Eigen::VectorXd> c(tube_mid_.col(j - 1));
-    const Eigen::Ref<const Eigen::VectorXd> r(tube_rad_.col(j - 1));
+    const double* c = tube_mid_.data() + (j - 1) * n;
+    const double* r = tube_rad_.data() + (j - 1) * n;
+    std::uint64_t mask = 0;
     for (Eigen::Index k = 0; k < m_; ++k) {
-      const auto uk = static_cast<std::size_t>(k);
       double lo, hi;
-      presaturation(K, k, e_mid(k), e_rad(k), c, r, &lo, &hi);
-      InputRow& row = rows_[uk];
-      mask_[uk] = lo >= u_lo_(k) && hi <= u_hi_(k);
-      if (mask_[uk]) {  // L: u_k = e_k − K_k X for every X and e in their boxes
+      presaturation<true>(kt + k * n, 1, akt + k * n, e_mid(k), e_rad(k), c, r, &lo, &hi);
+      InputRow& row = rows_[static_cast<std::size_t>(k)];
+      if (lo >= u_lo_(k) && hi <= u_hi_(k)) {  // L: u_k = e_k − K_k X for every X and e
+        mask |= std::uint64_t{1} << k;
         row = {e_mid(k), e_rad(k), std::max(std::abs(lo), std::abs(hi)),
                std::abs(e_mid(k)) + e_rad(k)};
       } else {
@@ -569,15 +663,14 @@ int Propagator::project(const Eigen::Ref<const Eigen::MatrixXd>& K,
         row.abs = std::abs(row.mid) + row.rad;
       }
     }
-    bool same_mask = cache_valid_;
-    for (Eigen::Index k = 0; k < m_ && same_mask; ++k)
-      same_mask = mask_[static_cast<std::size_t>(k)] == cached_mask_[static_cast<std::size_t>(k)];
-    if (!same_mask) {
-      rebuild(K);
-      ++last_rebuilds_;
+    if (mask != in_use) {
+      loop = closed_loop(g, mask);
+      in_use = mask;
+      ++last_switches_;
     }
+    const Eigen::Map<const Eigen::VectorXd> cm(c, n), rm(r, n);
     enclose(
-        Mc_, A1_, A2_, c, r, [this](Eigen::Index k) { return rows_[static_cast<std::size_t>(k)]; },
+        *loop.Mc, *loop.A1, *loop.A2, cm, rm, [this](Eigen::Index k) { return rows_[static_cast<std::size_t>(k)]; },
         tube_mid_.col(j), tube_rad_.col(j));
     done = j;
     const Eigen::Ref<const Eigen::VectorXd> mid_j(tube_mid_.col(j));

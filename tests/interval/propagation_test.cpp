@@ -32,6 +32,7 @@ struct EigenAssertion : std::logic_error {
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
+#include <cstring>
 #include <functional>
 #include <limits>
 #include <memory>
@@ -270,7 +271,7 @@ TEST_CASE("every sampled true trajectory stays in its enclosure", "[interval]") 
     prop.set_model(s.model);
     prop.set_bounds(s.u_lo, s.u_hi);
     const Tube cl = closed_loop_tube(prop, s);
-    if (prop.last_rebuilds() > 1) ++rebuild_scenarios;
+    if (prop.last_switches() > 1) ++rebuild_scenarios;
     const Tube dc = decoupled_tube(prop, s.K, s.e_mid, s.e_rad, s.x_mid, s.x_rad);
     all_finite = all_finite && cl.mid.allFinite() && cl.rad.allFinite();
     long sat_here = 0, total_here = 0;
@@ -669,6 +670,73 @@ TEST_CASE("project: visits, early stop, caching of the closed loop", "[interval]
         1e-12 * (1.0 + expect_mid.cwiseAbs().maxCoeff()));
 }
 
+TEST_CASE("the closed-loop cache gives the tubes of an uncached projection, bit for bit",
+          "[interval]") {
+  // One Propagator sees a stream of projections that reuse gains in random order (more gains
+  // than cache slots, saturation switching L, models replaced now and then); each tube must
+  // equal, bit for bit, that of a fresh Propagator, whose cache is empty.
+  scl::Rng rng(29);
+  const auto same_bits = [](const MatrixXd& a, const MatrixXd& b) {
+    return a.size() == b.size() &&
+           std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
+  };
+  int compared = 0, cached_projections = 0, switching = 0;
+  for (const Index nx : {Index{3}, Index{8}, Index{11}}) {
+    for (const Index m : {Index{1}, Index{3}}) {
+      const MatrixXd Bc = normal_matrix(rng, nx, m, 0.5);
+      std::vector<MatrixXd> gains;
+      for (int g = 0; g < Propagator::kGainSlots + 4; ++g) gains.push_back(normal_matrix(rng, m, nx, 0.5));
+      IntervalModel model;
+      const auto new_model = [&] {
+        const MatrixXd Tc = contraction(rng, nx, 0.9) + Bc * gains[0];
+        model = {Tc, radius_matrix(rng, Tc, 1e-3, 0.2), Bc, radius_matrix(rng, Bc, 1e-3, 0.2)};
+      };
+      new_model();
+      const VectorXd em = VectorXd::Constant(m, 0.01), er = VectorXd::Constant(m, 0.02);
+      const VectorXd r = VectorXd::Constant(nx, 0.01);
+      const double bound = 0.5 * (gains[0] * VectorXd::Ones(nx)).cwiseAbs().maxCoeff();
+      const VectorXd lo = VectorXd::Constant(m, -bound), hi = VectorXd::Constant(m, bound);
+      Propagator cached(nx, m, kHorizon);
+      cached.set_model(model);
+      cached.set_bounds(lo, hi);
+      for (int t = 0; t < 300; ++t) {
+        if (t % 50 == 49) {
+          new_model();
+          cached.set_model(model);
+        }
+        // Mostly a few hot gains (cache hits), sometimes any of them (evictions).
+        const double pick = rng.uniform() < 0.7 ? 4.0 : static_cast<double>(gains.size());
+        const auto g = static_cast<std::size_t>(pick * rng.uniform());
+        const VectorXd c = normal_matrix(rng, nx, 1, 1.0);
+        const auto all = [](int, const auto&, const auto&) { return true; };
+        Propagator fresh(nx, m, kHorizon);
+        fresh.set_model(model);
+        fresh.set_bounds(lo, hi);
+        REQUIRE(cached.project(gains[g], em, er, c, r, kHorizon, all) == kHorizon);
+        REQUIRE(fresh.project(gains[g], em, er, c, r, kHorizon, all) == kHorizon);
+        MatrixXd cm(nx, kHorizon + 1), cr(nx, kHorizon + 1), fm(nx, kHorizon + 1), fr(nx, kHorizon + 1);
+        for (int j = 0; j <= kHorizon; ++j) {
+          cm.col(j) = cached.mid(j);
+          cr.col(j) = cached.rad(j);
+          fm.col(j) = fresh.mid(j);
+          fr.col(j) = fresh.rad(j);
+        }
+        INFO("nx " << nx << ", m " << m << ", projection " << t << ", gain " << g);
+        CHECK(same_bits(cm, fm));
+        CHECK(same_bits(cr, fr));
+        CHECK(cached.last_switches() == fresh.last_switches());
+        CHECK(cached.last_rebuilds() <= fresh.last_rebuilds());
+        if (cached.last_rebuilds() < fresh.last_rebuilds()) ++cached_projections;
+        if (fresh.last_switches() > 1) ++switching;
+        ++compared;
+      }
+    }
+  }
+  CHECK(compared == 1800);
+  CHECK(cached_projections >= 900);  // the cache was used ...
+  CHECK(switching >= 300);           // ... also across changes of L
+}
+
 TEST_CASE("the compile-time-size projection agrees with the run-time-size loop", "[interval]") {
   // nx = 2..8 take compile-time-size code (enclose, and rebuild for nx = 4, 6, 8); larger nx
   // and the padded nx = 17 the run-time-size loops. The same system padded with 17 − nx
@@ -711,10 +779,11 @@ TEST_CASE("the compile-time-size projection agrees with the run-time-size loop",
 
       const auto all = [](int, const auto&, const auto&) { return true; };
       REQUIRE(small.project(K, em, er, c, r, kHorizon, all) == kHorizon);
-      const int small_rebuilds = small.last_rebuilds();
+      const int small_rebuilds = small.last_rebuilds(), small_switches = small.last_switches();
       REQUIRE(large.project(Kp, em, er, cp, rp, kHorizon, all) == kHorizon);
-      if (small_rebuilds > 1) ++saturating;
+      if (small_switches > 1) ++saturating;
       CHECK(large.last_rebuilds() == small_rebuilds);
+      CHECK(large.last_switches() == small_switches);
       for (int j = 1; j <= kHorizon; ++j) {
         const VectorXd dm = small.mid(j) - large.mid(j).head(nx);
         const VectorXd dr = small.rad(j) - large.rad(j).head(nx);
@@ -830,7 +899,7 @@ TEST_CASE("step, policy_input and project do not allocate", "[interval]") {
             total += cj.sum() + rj.sum();
             return true;
           });
-      rebuilds = prop.last_rebuilds();
+      rebuilds = prop.last_switches();
       stopped = prop.project(K2, em, er, c, r, kHorizon,
                              [](int j, const auto&, const auto&) { return j < 4; });
       prop.project(K2, em, er, c, r, kHorizon, [](int, const auto&, const auto&) {});
@@ -843,6 +912,6 @@ TEST_CASE("step, policy_input and project do not allocate", "[interval]") {
   CHECK(news == 0);
   CHECK(steps == kHorizon);
   CHECK(stopped == 4);
-  CHECK(rebuilds >= 2);  // saturation changed the set L during the projection: rebuilds covered
+  CHECK(rebuilds >= 2);  // saturation changed the set L during the projection: switches covered
   CHECK(std::isfinite(total));
 }
