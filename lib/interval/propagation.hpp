@@ -80,6 +80,12 @@
 
 #include "interval/interval_model.hpp"
 
+#if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
+#define SCL_INTERVAL_AVX2 1  // an AVX2 enclosure kernel, chosen at run time (cpu_has_avx2)
+#else
+#define SCL_INTERVAL_AVX2 0
+#endif
+
 #if defined(__FAST_MATH__)
 #error "scl::interval: the enclosures are proven for IEEE arithmetic; do not build with -ffast-math"
 #endif
@@ -94,14 +100,19 @@ static_assert(std::numeric_limits<double>::is_iec559, "scl::interval needs IEEE 
 /// The next double above / below x (fact F2 in the header comment).
 inline double next_up(double x) {
   // std::nextafter(x, +inf) without the libm call (it dominated the projection's profile):
-  // IEEE binary64 values are ordered like their sign-magnitude bit patterns.
-  if (x != x || x == std::numeric_limits<double>::infinity()) return x;
-  if (x == 0.0) return std::numeric_limits<double>::denorm_min();
+  // IEEE binary64 values are ordered like their sign-magnitude bit patterns, so for finite
+  // nonzero x the next value up is one pattern further from zero (x > 0) or closer (x < 0).
   std::uint64_t b;
   std::memcpy(&b, &x, sizeof b);
-  b = x > 0.0 ? b + 1 : b - 1;
-  std::memcpy(&x, &b, sizeof x);
-  return x;
+  const std::uint64_t mag = b & 0x7fffffffffffffffULL;
+  if (mag - 1 < 0x7fefffffffffffffULL) {  // finite and nonzero (one compare, mostly taken)
+    b += (b >> 63) != 0 ? ~std::uint64_t{0} : std::uint64_t{1};
+    std::memcpy(&x, &b, sizeof x);
+    return x;
+  }
+  if (mag == 0) return std::numeric_limits<double>::denorm_min();      // ±0
+  if (x == -std::numeric_limits<double>::infinity()) return -std::numeric_limits<double>::max();
+  return x;  // NaN, +inf
 }
 inline double next_down(double x) { return -next_up(-x); }
 
@@ -204,6 +215,12 @@ class Propagator {
   /// counts): how often saturation switched the closed loop, cached or not.
   int last_switches() const { return last_switches_; }
 
+  /// Whether the enclosure may use the AVX2 kernel (nx = 4, 6, 8) on a CPU that has it. The
+  /// kernel does the same operations in the same order as the SSE2 code, lane by lane, without
+  /// fused multiply-adds: the results are bitwise the same either way (tested). On by default.
+  void use_avx2(bool on);
+  bool uses_avx2() const { return avx2_; }
+
   static constexpr int kGainSlots = 16;  ///< gains whose |K| and closed loops are cached
   static constexpr int kLoopSlots = 32;  ///< cached (gain, L) closed loops
 
@@ -220,12 +237,12 @@ class Propagator {
   void check_policy(const char* where, const Eigen::Ref<const Eigen::MatrixXd>& K,
                     const Eigen::Ref<const Eigen::VectorXd>& e_mid,
                     const Eigen::Ref<const Eigen::VectorXd>& e_rad) const;
-  /// A gain seen by project(): its bits (for lookup) and row k of K and of |K| as column k of
-  /// Kt, absKt (contiguous).
+  /// A gain seen by project(): K (its bits identify it) and |K|.
   struct GainSlot {
     std::uint64_t id{0};  ///< 0: empty; otherwise unique over the Propagator's life
     std::uint64_t hash{0}, used{0};
-    Eigen::MatrixXd K, Kt, absKt;
+    Eigen::MatrixXd K, absK;
+    Eigen::MatrixXd K4, absK4;  ///< 4 x nx, K and |K| padded with zero rows (m <= 4)
   };
   /// Mĉ, A1, A2 of one gain and one set L (bit k: row k in L).
   struct LoopSlot {
@@ -237,11 +254,15 @@ class Propagator {
     const Eigen::MatrixXd *Mc, *A1, *A2;
   };
 
-  /// Rigorous [lo, hi] ∋ e_k − K_k X for every X ∈ [c ± r], e_k ∈ [em ± er] (proof step 1).
-  /// kr[j * ks] = K(k, j); akr[j] = |K(k, j)| if Abs, else computed.
-  template <bool Abs>
-  void presaturation(const double* kr, Eigen::Index ks, const double* akr, double em, double er,
-                     const double* c, const double* r, double* lo, double* hi) const;
+  /// Rigorous [lo, hi] ∋ e_k − K_k X for every X ∈ [c ± r], e_k ∈ [em ± er] (proof step 1);
+  /// kr[j * ks] = K(k, j).
+  void presaturation(const double* kr, Eigen::Index ks, double em, double er, const double* c,
+                     const double* r, double* lo, double* hi) const;
+  /// presaturation for every row k of gain g at once (the rows' sums run side by side in SIMD
+  /// lanes for m <= 4): the same sums in the same order per row. M = m_ (1..4) or 0.
+  template <int M>
+  void presaturation_rows(const GainSlot& g, const double* em, const double* er, const double* c,
+                          const double* r, double* lo, double* hi) const;
   /// The slot of K (inserted, least recently used replaced, if new). Does not allocate.
   GainSlot& gain_slot(const Eigen::Ref<const Eigen::MatrixXd>& K);
   /// The closed loop of gain g for the set L = mask (computed if not cached).
@@ -249,7 +270,7 @@ class Propagator {
   /// [w ± s] ⊇ [a, b] = [sat(lo), sat(hi)] on row k.
   void saturated_box(Eigen::Index k, double lo, double hi, double* a, double* b, double* w,
                      double* s) const;
-  /// Mĉ, A1, A2 of gain g (K^T in g.Kt) for L = mask, into out (proof steps 2 and 4).
+  /// Mĉ, A1, A2 of gain g for L = mask, into out (proof steps 2 and 4).
   void rebuild(const GainSlot& g, std::uint64_t mask, LoopSlot* out) const;
   template <int N>
   void rebuild_columns(const GainSlot& g, std::uint64_t mask, LoopSlot* out) const;
@@ -265,7 +286,15 @@ class Propagator {
                      const Eigen::Ref<const Eigen::VectorXd>& r, const Inputs& input,
                      Eigen::Ref<Eigen::VectorXd> out_mid, Eigen::Ref<Eigen::VectorXd> out_rad) const;
 
+#if SCL_INTERVAL_AVX2
+  template <int N, class Inputs>
+  __attribute__((target("avx2,no-fma"))) void enclose_avx2(
+      const double* Mc, const double* A1, const double* A2, const double* c, const double* r,
+      const Inputs& input, double* out_mid, double* out_rad) const;
+#endif
+
   Eigen::Index nx_, m_, max_horizon_;
+  bool avx2_{false};
   RoundingConstants rc_;
   bool has_model_{false};
   IntervalModel model_;
@@ -287,6 +316,8 @@ class Propagator {
 // ---- hot path (inline so that every caller's allocation checks see it) ----
 
 namespace detail {
+/// The CPU and OS support AVX2 (false where scl cannot tell, or off x86).
+bool cpu_has_avx2();
 [[noreturn]] void throw_invalid(const std::string& what);
 [[noreturn]] void throw_logic(const std::string& what);
 inline bool overlaps(const double* a, Eigen::Index na, const double* b, Eigen::Index nb) {
@@ -328,14 +359,13 @@ inline void Propagator::check_policy(const char* where, const Eigen::Ref<const E
     detail::throw_invalid(std::string(where) + ": e_rad must be >= 0");
 }
 
-template <bool Abs>
-inline void Propagator::presaturation(const double* kr, Eigen::Index ks, const double* akr,
-                                      double em, double er, const double* c, const double* r,
-                                      double* lo, double* hi) const {
+inline void Propagator::presaturation(const double* kr, Eigen::Index ks, double em, double er,
+                                      const double* c, const double* r, double* lo,
+                                      double* hi) const {
   double p = em, q = er, P = std::abs(em);
   for (Eigen::Index j = 0; j < nx_; ++j) {
     const double kj = kr[j * ks];
-    const double ak = Abs ? akr[j] : std::abs(kj);
+    const double ak = std::abs(kj);
     p -= kj * c[j];
     q += ak * r[j];
     P += ak * std::abs(c[j]);
@@ -343,6 +373,51 @@ inline void Propagator::presaturation(const double* kr, Eigen::Index ks, const d
   const double d = (rc_.phi * q + rc_.psi * P) + rc_.eta;
   *lo = next_down(p - d);
   *hi = next_up(p + d);
+}
+
+template <int M>
+inline void Propagator::presaturation_rows(const GainSlot& g, const double* em, const double* er,
+                                           const double* c, const double* r, double* lo,
+                                           double* hi) const {
+  if constexpr (M > 0) {
+    // Rows in pairs of SIMD lanes (GCC vector extension; SSE2 on x86-64), K's padded columns.
+    typedef double v2 __attribute__((vector_size(16)));
+    constexpr int H = (M + 1) / 2;
+    v2 p[H], q[H], P[H];
+    for (int h = 0; h < H; ++h) {
+      const int k0 = 2 * h, k1 = 2 * h + 1;
+      const double e0 = em[k0], e1 = k1 < M ? em[k1] : 0.0;
+      p[h] = v2{e0, e1};
+      q[h] = v2{er[k0], k1 < M ? er[k1] : 0.0};
+      P[h] = v2{std::abs(e0), std::abs(e1)};
+    }
+    const double* kc = g.K4.data();
+    const double* ak = g.absK4.data();
+    for (Eigen::Index j = 0; j < nx_; ++j, kc += 4, ak += 4) {
+      const double cj = c[j], rj = r[j], acj = std::abs(cj);
+      const v2 c2{cj, cj}, r2{rj, rj}, a2{acj, acj};
+      for (int h = 0; h < H; ++h) {
+        v2 kv, av;
+        std::memcpy(&kv, kc + 2 * h, sizeof kv);
+        std::memcpy(&av, ak + 2 * h, sizeof av);
+        p[h] = p[h] - kv * c2;
+        q[h] = q[h] + av * r2;
+        P[h] = P[h] + av * a2;
+      }
+    }
+    const v2 phi{rc_.phi, rc_.phi}, psi{rc_.psi, rc_.psi}, eta{rc_.eta, rc_.eta};
+    for (int h = 0; h < H; ++h) {
+      const v2 d = (phi * q[h] + psi * P[h]) + eta;
+      const v2 a = p[h] - d, b = p[h] + d;
+      for (int l = 0; l < 2 && 2 * h + l < M; ++l) {
+        lo[2 * h + l] = next_down(a[l]);
+        hi[2 * h + l] = next_up(b[l]);
+      }
+    }
+  } else {
+    for (Eigen::Index k = 0; k < m_; ++k)
+      presaturation(g.K.data() + k, m_, em[k], er[k], c, r, lo + k, hi + k);
+  }
 }
 
 inline void Propagator::saturated_box(Eigen::Index k, double lo, double hi, double* a, double* b,
@@ -390,8 +465,12 @@ inline Propagator::GainSlot& Propagator::gain_slot(const Eigen::Ref<const Eigen:
   g.used = ++clock_;
   for (Eigen::Index j = 0; j < nx_; ++j)
     for (Eigen::Index k = 0; k < m_; ++k) {
-      g.K(k, j) = g.Kt(j, k) = K(k, j);
-      g.absKt(j, k) = std::abs(K(k, j));
+      g.K(k, j) = K(k, j);
+      g.absK(k, j) = std::abs(K(k, j));
+      if (m_ <= 4) {
+        g.K4(k, j) = g.K(k, j);
+        g.absK4(k, j) = g.absK(k, j);
+      }
     }
   return g;
 }
@@ -438,7 +517,7 @@ inline void Propagator::rebuild(const GainSlot& g, std::uint64_t mask, LoopSlot*
     A2.col(j) = absTc_.col(j);  // Ā(:, j) until the last line
     for (Eigen::Index k = 0; k < m_; ++k) {
       if (!((mask >> k) & 1U)) continue;
-      const double kj = g.Kt(j, k);
+      const double kj = g.K(k, j);
       Mc.col(j) -= kj * model_.Bc.col(k);
       A2.col(j) += std::abs(kj) * absBc_.col(k);
     }
@@ -462,7 +541,7 @@ void Propagator::rebuild_columns(const GainSlot& g, std::uint64_t mask, LoopSlot
     Col mc = ColMap(tc + j * n), ab = ColMap(atc + j * n);
     for (Eigen::Index k = 0; k < m_; ++k) {
       if (!((mask >> k) & 1U)) continue;
-      const double kj = g.Kt(j, k);
+      const double kj = g.K(k, j);
       mc -= kj * ColMap(bc + k * n);
       ab += std::abs(kj) * ColMap(abc + k * n);
     }
@@ -487,6 +566,16 @@ void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
   // order, the sums in registers. Not beyond: at nx = 14 (the quadrotor's safe stages) Eigen's
   // fixed-size column operations are no longer inlined and cost more than the run-time loop
   // (callgrind, quadrotor safe curriculum: 8.1e9 instructions against 6.8e9).
+#if SCL_INTERVAL_AVX2
+  if (avx2_) {
+    switch (nx_) {
+      case 4: return enclose_avx2<4>(Mc.data(), A1.data(), A2.data(), c.data(), r.data(), input, out_mid.data(), out_rad.data());
+      case 6: return enclose_avx2<6>(Mc.data(), A1.data(), A2.data(), c.data(), r.data(), input, out_mid.data(), out_rad.data());
+      case 8: return enclose_avx2<8>(Mc.data(), A1.data(), A2.data(), c.data(), r.data(), input, out_mid.data(), out_rad.data());
+      default: break;
+    }
+  }
+#endif
   switch (nx_) {
     case 2: return enclose_fixed<2>(Mc, A1, A2, c, r, input, out_mid, out_rad);
     case 3: return enclose_fixed<3>(Mc, A1, A2, c, r, input, out_mid, out_rad);
@@ -558,6 +647,93 @@ void Propagator::enclose_fixed(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd&
   Eigen::Map<Col>(out_rad.data()) = orad;
 }
 
+#if SCL_INTERVAL_AVX2
+namespace detail {
+typedef double v4d __attribute__((vector_size(32)));
+typedef double v2d __attribute__((vector_size(16)));
+}  // namespace detail
+
+template <int N, class Inputs>
+__attribute__((target("avx2,no-fma"))) void Propagator::enclose_avx2(
+    const double* Mc, const double* A1, const double* A2, const double* c, const double* r,
+    const Inputs& input, double* out_mid, double* out_rad) const {
+  // enclose_fixed<N> in 4-lane blocks (and a 2-lane tail for N = 6): per entry the same
+  // products and sums in the same order, so the same bits; no FMA (target "no-fma").
+  static_assert(N == 4 || N == 6 || N == 8, "AVX2 kernel sizes");
+  using detail::v2d;
+  using detail::v4d;
+  constexpr int B = N / 4;
+  constexpr bool kTail = N % 4 == 2;
+  v4d om[B], orad[B];
+  for (int b = 0; b < B; ++b) om[b] = orad[b] = v4d{0.0, 0.0, 0.0, 0.0};
+  v2d omt{0.0, 0.0}, oradt{0.0, 0.0};
+  double scale = 1.0;
+  for (int j = 0; j < N; ++j) {
+    const double cj = c[j], rj = r[j], crj = std::abs(cj) + rj;
+    scale += crj;
+    const double* mc = Mc + j * N;
+    const double* a1 = A1 + j * N;
+    const double* a2 = A2 + j * N;
+    const v4d c4{cj, cj, cj, cj}, r4{rj, rj, rj, rj}, cr4{crj, crj, crj, crj};
+    for (int b = 0; b < B; ++b) {
+      v4d x, y, z;
+      std::memcpy(&x, mc + 4 * b, sizeof x);
+      std::memcpy(&y, a1 + 4 * b, sizeof y);
+      std::memcpy(&z, a2 + 4 * b, sizeof z);
+      om[b] = om[b] + x * c4;
+      orad[b] = orad[b] + (y * r4 + z * cr4);
+    }
+    if constexpr (kTail) {
+      v2d x, y, z;
+      std::memcpy(&x, mc + 4 * B, sizeof x);
+      std::memcpy(&y, a1 + 4 * B, sizeof y);
+      std::memcpy(&z, a2 + 4 * B, sizeof z);
+      omt = omt + x * v2d{cj, cj};
+      oradt = oradt + (y * v2d{rj, rj} + z * v2d{crj, crj});
+    }
+  }
+  for (Eigen::Index k = 0; k < m_; ++k) {
+    const InputRow w = input(k);
+    const double* bc = model_.Bc.data() + k * N;
+    const double* a3 = A3_.data() + k * N;
+    const double* a4 = A4_.data() + k * N;
+    const double* a5 = A5_.data() + k * N;
+    const v4d mid4{w.mid, w.mid, w.mid, w.mid}, rad4{w.rad, w.rad, w.rad, w.rad},
+        mag4{w.mag, w.mag, w.mag, w.mag}, abs4{w.abs, w.abs, w.abs, w.abs};
+    for (int b = 0; b < B; ++b) {
+      v4d x, y, z, u;
+      std::memcpy(&x, bc + 4 * b, sizeof x);
+      std::memcpy(&y, a3 + 4 * b, sizeof y);
+      std::memcpy(&z, a4 + 4 * b, sizeof z);
+      std::memcpy(&u, a5 + 4 * b, sizeof u);
+      om[b] = om[b] + x * mid4;
+      orad[b] = orad[b] + ((y * rad4 + z * mag4) + u * abs4);
+    }
+    if constexpr (kTail) {
+      v2d x, y, z, u;
+      std::memcpy(&x, bc + 4 * B, sizeof x);
+      std::memcpy(&y, a3 + 4 * B, sizeof y);
+      std::memcpy(&z, a4 + 4 * B, sizeof z);
+      std::memcpy(&u, a5 + 4 * B, sizeof u);
+      omt = omt + x * v2d{w.mid, w.mid};
+      oradt = oradt + ((y * v2d{w.rad, w.rad} + z * v2d{w.mag, w.mag}) + u * v2d{w.abs, w.abs});
+    }
+    scale += w.mag + w.abs;
+  }
+  const double es = rc_.eta * scale;
+  for (int b = 0; b < B; ++b) {
+    orad[b] = orad[b] + v4d{es, es, es, es};
+    std::memcpy(out_mid + 4 * b, &om[b], sizeof om[b]);
+    std::memcpy(out_rad + 4 * b, &orad[b], sizeof orad[b]);
+  }
+  if constexpr (kTail) {
+    oradt = oradt + v2d{es, es};
+    std::memcpy(out_mid + 4 * B, &omt, sizeof omt);
+    std::memcpy(out_rad + 4 * B, &oradt, sizeof oradt);
+  }
+}
+#endif
+
 inline void Propagator::step(const Eigen::Ref<const Eigen::VectorXd>& x_mid,
                              const Eigen::Ref<const Eigen::VectorXd>& x_rad,
                              const Eigen::Ref<const Eigen::VectorXd>& u_mid,
@@ -613,8 +789,8 @@ inline void Propagator::policy_input(const Eigen::Ref<const Eigen::MatrixXd>& K,
     detail::throw_invalid(std::string(kWhere) + ": u_mid overlaps u_rad");
   for (Eigen::Index k = 0; k < m_; ++k) {
     double lo, hi, a, b;
-    presaturation<false>(K.data() + k, K.outerStride(), nullptr, e_mid(k), e_rad(k),
-                         x_mid.data(), x_rad.data(), &lo, &hi);
+    presaturation(K.data() + k, K.outerStride(), e_mid(k), e_rad(k), x_mid.data(), x_rad.data(),
+                  &lo, &hi);
     saturated_box(k, lo, hi, &a, &b, &u_mid(k), &u_rad(k));
   }
 }
@@ -639,18 +815,23 @@ int Propagator::project(const Eigen::Ref<const Eigen::MatrixXd>& K,
   tube_mid_.col(0) = x_mid;
   tube_rad_.col(0) = x_rad;
   const Eigen::Index n = nx_;
-  const double* __restrict kt = g.Kt.data();
-  const double* __restrict akt = g.absKt.data();
   std::uint64_t in_use = ~std::uint64_t{0};  // no L yet (a mask has at most 64 bits set)
   LoopRef loop{nullptr, nullptr, nullptr};
   int done = 0;
   for (int j = 1; j <= horizon; ++j) {
     const double* c = tube_mid_.data() + (j - 1) * n;
     const double* r = tube_rad_.data() + (j - 1) * n;
+    double los[64], his[64];  // m_ <= 63 (constructor)
+    switch (m_) {
+      case 1: presaturation_rows<1>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
+      case 2: presaturation_rows<2>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
+      case 3: presaturation_rows<3>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
+      case 4: presaturation_rows<4>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
+      default: presaturation_rows<0>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
+    }
     std::uint64_t mask = 0;
     for (Eigen::Index k = 0; k < m_; ++k) {
-      double lo, hi;
-      presaturation<true>(kt + k * n, 1, akt + k * n, e_mid(k), e_rad(k), c, r, &lo, &hi);
+      const double lo = los[k], hi = his[k];
       InputRow& row = rows_[static_cast<std::size_t>(k)];
       if (lo >= u_lo_(k) && hi <= u_hi_(k)) {  // L: u_k = e_k − K_k X for every X and e
         mask |= std::uint64_t{1} << k;

@@ -608,6 +608,43 @@ TEST_CASE("the rounding inflation covers cancellation in the centre", "[interval
   CHECK(rad(1) < 1e-280);
 }
 
+TEST_CASE("next_up and next_down are std::nextafter towards ±inf", "[interval]") {
+  // Special values, then random bit patterns (every exponent, both signs, subnormals, NaNs).
+  const auto bits = [](double v) {
+    std::uint64_t b;
+    std::memcpy(&b, &v, sizeof b);
+    return b;
+  };
+  long mismatches = 0, checked = 0;
+  const auto check = [&](double x) {
+    const double up = scl::interval::next_up(x), down = scl::interval::next_down(x);
+    const double up_ref = std::nextafter(x, std::numeric_limits<double>::infinity());
+    const double down_ref = std::nextafter(x, -std::numeric_limits<double>::infinity());
+    if (std::isnan(x)) {
+      if (!std::isnan(up) || !std::isnan(down)) ++mismatches;
+    } else if (bits(up) != bits(up_ref) || bits(down) != bits(down_ref)) {
+      ++mismatches;
+    }
+    ++checked;
+  };
+  constexpr double kInfinity = std::numeric_limits<double>::infinity();
+  for (const double x : {0.0, 1.0, std::numeric_limits<double>::max(), std::numeric_limits<double>::min(),
+                         std::numeric_limits<double>::denorm_min(), kInfinity,
+                         std::numeric_limits<double>::quiet_NaN(), 0x1p-1022 - 0x1p-1074}) {
+    check(x);
+    check(-x);
+  }
+  scl::Rng rng(41);
+  for (int i = 0; i < 1000000; ++i) {
+    const std::uint64_t b = rng.next_u64();
+    double x;
+    std::memcpy(&x, &b, sizeof x);
+    check(x);
+  }
+  CHECK(checked == 1000016);
+  CHECK(mismatches == 0);
+}
+
 TEST_CASE("rigorous ends and box inclusion", "[interval]") {
   using scl::interval::box_inside;
   CHECK(1.0 - 1e-17 == 1.0);  // the naive lower end rounds back inside
@@ -735,6 +772,52 @@ TEST_CASE("the closed-loop cache gives the tubes of an uncached projection, bit 
   CHECK(compared == 1800);
   CHECK(cached_projections >= 900);  // the cache was used ...
   CHECK(switching >= 300);           // ... also across changes of L
+}
+
+TEST_CASE("the AVX2 kernel gives the SSE2 code's tubes, bit for bit", "[interval]") {
+  if (!scl::interval::detail::cpu_has_avx2()) {
+    WARN("this CPU has no AVX2: only the SSE2 code runs here");
+    return;
+  }
+  scl::Rng rng(31);
+  const auto same_bits = [](const VectorXd& a, const VectorXd& b) {
+    return a.size() == b.size() &&
+           std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
+  };
+  int compared = 0, switching = 0;
+  for (const Index nx : {Index{4}, Index{5}, Index{6}, Index{8}, Index{14}}) {
+    for (const Index m : {Index{1}, Index{3}, Index{4}, Index{6}}) {
+      for (int rep = 0; rep < 20; ++rep) {
+        const MatrixXd Bc = normal_matrix(rng, nx, m, 0.5), K = normal_matrix(rng, m, nx, 0.5);
+        const MatrixXd Tc = contraction(rng, nx, 0.9) + Bc * K;
+        const IntervalModel model{Tc, radius_matrix(rng, Tc, 1e-3, 0.2), Bc,
+                                  radius_matrix(rng, Bc, 1e-3, 0.2)};
+        const VectorXd c = normal_matrix(rng, nx, 1, 1.0), r = VectorXd::Constant(nx, 0.01);
+        const VectorXd em = VectorXd::Constant(m, 0.01), er = VectorXd::Constant(m, 0.02);
+        const double bound = rep % 2 == 0 ? kInf : 0.5 * (K * c).cwiseAbs().maxCoeff();
+        Propagator sse(nx, m, kHorizon), avx(nx, m, kHorizon);
+        sse.use_avx2(false);
+        REQUIRE_FALSE(sse.uses_avx2());
+        REQUIRE(avx.uses_avx2());
+        for (Propagator* p : {&sse, &avx}) {
+          p->set_model(model);
+          p->set_bounds(VectorXd::Constant(m, -bound), VectorXd::Constant(m, bound));
+        }
+        const auto all = [](int, const auto&, const auto&) { return true; };
+        REQUIRE(sse.project(K, em, er, c, r, kHorizon, all) == kHorizon);
+        REQUIRE(avx.project(K, em, er, c, r, kHorizon, all) == kHorizon);
+        INFO("nx " << nx << ", m " << m << ", rep " << rep);
+        for (int j = 1; j <= kHorizon; ++j) {
+          CHECK(same_bits(sse.mid(j), avx.mid(j)));
+          CHECK(same_bits(sse.rad(j), avx.rad(j)));
+        }
+        if (sse.last_switches() > 1) ++switching;
+        ++compared;
+      }
+    }
+  }
+  CHECK(compared == 400);
+  CHECK(switching >= 20);
 }
 
 TEST_CASE("the compile-time-size projection agrees with the run-time-size loop", "[interval]") {
