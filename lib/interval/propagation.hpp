@@ -287,6 +287,11 @@ class Propagator {
                      Eigen::Ref<Eigen::VectorXd> out_mid, Eigen::Ref<Eigen::VectorXd> out_rad) const;
 
 #if SCL_INTERVAL_AVX2
+  /// presaturation_rows<M> (M = 1..4) in one 4-lane vector: the same bits.
+  template <int M>
+  __attribute__((target("avx2,no-fma"))) void presaturation_rows_avx2(
+      const GainSlot& g, const double* em, const double* er, const double* c, const double* r,
+      double* lo, double* hi) const;
   template <int N, class Inputs>
   __attribute__((target("avx2,no-fma"))) void enclose_avx2(
       const double* Mc, const double* A1, const double* A2, const double* c, const double* r,
@@ -653,6 +658,43 @@ typedef double v4d __attribute__((vector_size(32)));
 typedef double v2d __attribute__((vector_size(16)));
 }  // namespace detail
 
+template <int M>
+__attribute__((target("avx2,no-fma"))) void Propagator::presaturation_rows_avx2(
+    const GainSlot& g, const double* em, const double* er, const double* c, const double* r,
+    double* lo, double* hi) const {
+  using detail::v4d;
+  static_assert(M >= 1 && M <= 4, "one 4-lane vector");
+  double e4[4] = {0.0, 0.0, 0.0, 0.0}, r4[4] = {0.0, 0.0, 0.0, 0.0};
+  for (int k = 0; k < M; ++k) {
+    e4[k] = em[k];
+    r4[k] = er[k];
+  }
+  v4d p, q, P;
+  std::memcpy(&p, e4, sizeof p);
+  std::memcpy(&q, r4, sizeof q);
+  for (int k = 0; k < 4; ++k) e4[k] = std::abs(e4[k]);
+  std::memcpy(&P, e4, sizeof P);
+  const double* kc = g.K4.data();
+  const double* ak = g.absK4.data();
+  for (Eigen::Index j = 0; j < nx_; ++j, kc += 4, ak += 4) {
+    const double cj = c[j], rj = r[j], acj = std::abs(cj);
+    v4d kv, av;
+    std::memcpy(&kv, kc, sizeof kv);
+    std::memcpy(&av, ak, sizeof av);
+    p = p - kv * v4d{cj, cj, cj, cj};
+    q = q + av * v4d{rj, rj, rj, rj};
+    P = P + av * v4d{acj, acj, acj, acj};
+  }
+  const v4d d = (v4d{rc_.phi, rc_.phi, rc_.phi, rc_.phi} * q +
+                 v4d{rc_.psi, rc_.psi, rc_.psi, rc_.psi} * P) +
+                v4d{rc_.eta, rc_.eta, rc_.eta, rc_.eta};
+  const v4d a = p - d, b = p + d;
+  for (int k = 0; k < M; ++k) {
+    lo[k] = next_down(a[k]);
+    hi[k] = next_up(b[k]);
+  }
+}
+
 template <int N, class Inputs>
 __attribute__((target("avx2,no-fma"))) void Propagator::enclose_avx2(
     const double* Mc, const double* A1, const double* A2, const double* c, const double* r,
@@ -822,6 +864,13 @@ int Propagator::project(const Eigen::Ref<const Eigen::MatrixXd>& K,
     const double* c = tube_mid_.data() + (j - 1) * n;
     const double* r = tube_rad_.data() + (j - 1) * n;
     double los[64], his[64];  // m_ <= 63 (constructor)
+#if SCL_INTERVAL_AVX2
+    if (avx2_ && m_ >= 2 && m_ <= 4) {
+      if (m_ == 2) presaturation_rows_avx2<2>(g, e_mid.data(), e_rad.data(), c, r, los, his);
+      else if (m_ == 3) presaturation_rows_avx2<3>(g, e_mid.data(), e_rad.data(), c, r, los, his);
+      else presaturation_rows_avx2<4>(g, e_mid.data(), e_rad.data(), c, r, los, his);
+    } else
+#endif
     switch (m_) {
       case 1: presaturation_rows<1>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
       case 2: presaturation_rows<2>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;

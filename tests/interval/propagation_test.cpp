@@ -774,7 +774,8 @@ TEST_CASE("the closed-loop cache gives the tubes of an uncached projection, bit 
   CHECK(switching >= 300);           // ... also across changes of L
 }
 
-TEST_CASE("the AVX2 kernel gives the SSE2 code's tubes, bit for bit", "[interval]") {
+TEST_CASE("the AVX2 kernels give the SSE2 code's tubes, bit for bit", "[interval]") {
+  // The enclosure (nx = 4, 6, 8) and the pre-saturation of m = 2..4 input rows.
   if (!scl::interval::detail::cpu_has_avx2()) {
     WARN("this CPU has no AVX2: only the SSE2 code runs here");
     return;
@@ -786,7 +787,7 @@ TEST_CASE("the AVX2 kernel gives the SSE2 code's tubes, bit for bit", "[interval
   };
   int compared = 0, switching = 0;
   for (const Index nx : {Index{4}, Index{5}, Index{6}, Index{8}, Index{14}}) {
-    for (const Index m : {Index{1}, Index{3}, Index{4}, Index{6}}) {
+    for (const Index m : {Index{1}, Index{2}, Index{3}, Index{4}, Index{6}}) {
       for (int rep = 0; rep < 20; ++rep) {
         const MatrixXd Bc = normal_matrix(rng, nx, m, 0.5), K = normal_matrix(rng, m, nx, 0.5);
         const MatrixXd Tc = contraction(rng, nx, 0.9) + Bc * K;
@@ -816,8 +817,8 @@ TEST_CASE("the AVX2 kernel gives the SSE2 code's tubes, bit for bit", "[interval
       }
     }
   }
-  CHECK(compared == 400);
-  CHECK(switching >= 20);
+  CHECK(compared == 500);
+  CHECK(switching >= 25);
 }
 
 TEST_CASE("the compile-time-size projection agrees with the run-time-size loop", "[interval]") {
