@@ -81,7 +81,7 @@
 #include "interval/interval_model.hpp"
 
 #if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
-#define SCL_INTERVAL_AVX2 1  // an AVX2 enclosure kernel, chosen at run time (cpu_has_avx2)
+#define SCL_INTERVAL_AVX2 1  // AVX2 kernels, chosen at run time (detail::cpu_has_avx2)
 #else
 #define SCL_INTERVAL_AVX2 0
 #endif
@@ -215,9 +215,10 @@ class Propagator {
   /// counts): how often saturation switched the closed loop, cached or not.
   int last_switches() const { return last_switches_; }
 
-  /// Whether the enclosure may use the AVX2 kernel (nx = 4, 6, 8) on a CPU that has it. The
-  /// kernel does the same operations in the same order as the SSE2 code, lane by lane, without
-  /// fused multiply-adds: the results are bitwise the same either way (tested). On by default.
+  /// Whether the projection may use the AVX2 kernels (enclosure at nx = 4, 6, 8; pre-saturation
+  /// of m = 2..4 input rows) on a CPU that has AVX2. They do the same operations in the same
+  /// order as the SSE2 code, lane by lane, without fused multiply-adds: the results are bitwise
+  /// the same either way (tested). On by default where the CPU has AVX2.
   void use_avx2(bool on);
   bool uses_avx2() const { return avx2_; }
 
@@ -573,10 +574,12 @@ void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
   // (callgrind, quadrotor safe curriculum: 8.1e9 instructions against 6.8e9).
 #if SCL_INTERVAL_AVX2
   if (avx2_) {
+    const double *mc = Mc.data(), *a1 = A1.data(), *a2 = A2.data(), *cp = c.data(), *rp = r.data();
+    double *om = out_mid.data(), *orad = out_rad.data();
     switch (nx_) {
-      case 4: return enclose_avx2<4>(Mc.data(), A1.data(), A2.data(), c.data(), r.data(), input, out_mid.data(), out_rad.data());
-      case 6: return enclose_avx2<6>(Mc.data(), A1.data(), A2.data(), c.data(), r.data(), input, out_mid.data(), out_rad.data());
-      case 8: return enclose_avx2<8>(Mc.data(), A1.data(), A2.data(), c.data(), r.data(), input, out_mid.data(), out_rad.data());
+      case 4: return enclose_avx2<4>(mc, a1, a2, cp, rp, input, om, orad);
+      case 6: return enclose_avx2<6>(mc, a1, a2, cp, rp, input, om, orad);
+      case 8: return enclose_avx2<8>(mc, a1, a2, cp, rp, input, om, orad);
       default: break;
     }
   }
@@ -899,9 +902,8 @@ int Propagator::project(const Eigen::Ref<const Eigen::MatrixXd>& K,
       ++last_switches_;
     }
     const Eigen::Map<const Eigen::VectorXd> cm(c, n), rm(r, n);
-    enclose(
-        *loop.Mc, *loop.A1, *loop.A2, cm, rm, [this](Eigen::Index k) { return rows_[static_cast<std::size_t>(k)]; },
-        tube_mid_.col(j), tube_rad_.col(j));
+    const auto input = [this](Eigen::Index k) { return rows_[static_cast<std::size_t>(k)]; };
+    enclose(*loop.Mc, *loop.A1, *loop.A2, cm, rm, input, tube_mid_.col(j), tube_rad_.col(j));
     done = j;
     const Eigen::Ref<const Eigen::VectorXd> mid_j(tube_mid_.col(j));
     const Eigen::Ref<const Eigen::VectorXd> rad_j(tube_rad_.col(j));

@@ -628,9 +628,9 @@ TEST_CASE("next_up and next_down are std::nextafter towards ±inf", "[interval]"
     ++checked;
   };
   constexpr double kInfinity = std::numeric_limits<double>::infinity();
-  for (const double x : {0.0, 1.0, std::numeric_limits<double>::max(), std::numeric_limits<double>::min(),
-                         std::numeric_limits<double>::denorm_min(), kInfinity,
-                         std::numeric_limits<double>::quiet_NaN(), 0x1p-1022 - 0x1p-1074}) {
+  using Limits = std::numeric_limits<double>;
+  for (const double x : {0.0, 1.0, Limits::max(), Limits::min(), Limits::denorm_min(), kInfinity,
+                         Limits::quiet_NaN(), 0x1p-1022 - 0x1p-1074}) {
     check(x);
     check(-x);
   }
@@ -714,15 +714,16 @@ TEST_CASE("the closed-loop cache gives the tubes of an uncached projection, bit 
   // equal, bit for bit, that of a fresh Propagator, whose cache is empty.
   scl::Rng rng(29);
   const auto same_bits = [](const MatrixXd& a, const MatrixXd& b) {
-    return a.size() == b.size() &&
-           std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
+    const auto bytes = sizeof(double) * static_cast<std::size_t>(a.size());
+    return a.size() == b.size() && std::memcmp(a.data(), b.data(), bytes) == 0;
   };
   int compared = 0, cached_projections = 0, switching = 0;
   for (const Index nx : {Index{3}, Index{8}, Index{11}}) {
     for (const Index m : {Index{1}, Index{3}}) {
       const MatrixXd Bc = normal_matrix(rng, nx, m, 0.5);
       std::vector<MatrixXd> gains;
-      for (int g = 0; g < Propagator::kGainSlots + 4; ++g) gains.push_back(normal_matrix(rng, m, nx, 0.5));
+      for (int g = 0; g < Propagator::kGainSlots + 4; ++g)
+        gains.push_back(normal_matrix(rng, m, nx, 0.5));
       IntervalModel model;
       const auto new_model = [&] {
         const MatrixXd Tc = contraction(rng, nx, 0.9) + Bc * gains[0];
@@ -751,7 +752,8 @@ TEST_CASE("the closed-loop cache gives the tubes of an uncached projection, bit 
         fresh.set_bounds(lo, hi);
         REQUIRE(cached.project(gains[g], em, er, c, r, kHorizon, all) == kHorizon);
         REQUIRE(fresh.project(gains[g], em, er, c, r, kHorizon, all) == kHorizon);
-        MatrixXd cm(nx, kHorizon + 1), cr(nx, kHorizon + 1), fm(nx, kHorizon + 1), fr(nx, kHorizon + 1);
+        const Index cols = kHorizon + 1;
+        MatrixXd cm(nx, cols), cr(nx, cols), fm(nx, cols), fr(nx, cols);
         for (int j = 0; j <= kHorizon; ++j) {
           cm.col(j) = cached.mid(j);
           cr.col(j) = cached.rad(j);
@@ -782,8 +784,8 @@ TEST_CASE("the AVX2 kernels give the SSE2 code's tubes, bit for bit", "[interval
   }
   scl::Rng rng(31);
   const auto same_bits = [](const VectorXd& a, const VectorXd& b) {
-    return a.size() == b.size() &&
-           std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
+    const auto bytes = sizeof(double) * static_cast<std::size_t>(a.size());
+    return a.size() == b.size() && std::memcmp(a.data(), b.data(), bytes) == 0;
   };
   int compared = 0, switching = 0;
   for (const Index nx : {Index{4}, Index{5}, Index{6}, Index{8}, Index{14}}) {
