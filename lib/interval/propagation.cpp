@@ -7,14 +7,6 @@
 namespace scl::interval {
 
 namespace detail {
-bool cpu_has_avx2() {
-#if SCL_INTERVAL_AVX2
-  __builtin_cpu_init();
-  return __builtin_cpu_supports("avx2") != 0;  // libgcc also checks that the OS saves the AVX state
-#else
-  return false;
-#endif
-}
 void throw_invalid(const std::string& what) { throw std::invalid_argument(what); }
 void throw_logic(const std::string& what) { throw std::logic_error(what); }
 }  // namespace detail
@@ -74,7 +66,6 @@ Propagator::Propagator(Eigen::Index nx, Eigen::Index m, Eigen::Index max_horizon
     throw std::invalid_argument("interval::Propagator: at most 63 inputs (the set of unsaturated "
                                 "rows is a 64-bit mask); got " + std::to_string(m));
   rc_ = rounding_constants(nx, m);
-  avx2_ = detail::cpu_has_avx2();
   u_lo_ = Eigen::VectorXd::Constant(m, -std::numeric_limits<double>::infinity());
   u_hi_ = Eigen::VectorXd::Constant(m, std::numeric_limits<double>::infinity());
   model_.Tc = Eigen::MatrixXd::Zero(nx, nx);
@@ -123,8 +114,6 @@ void Propagator::set_model(const IntervalModel& model) {
   has_model_ = true;
   for (LoopSlot& l : loops_) l.gain = 0;  // the closed loops depend on the model; |K| does not
 }
-
-void Propagator::use_avx2(bool on) { avx2_ = on && detail::cpu_has_avx2(); }
 
 void Propagator::set_bounds(const Eigen::VectorXd& u_lo, const Eigen::VectorXd& u_hi) {
   if (u_lo.size() != m_ || u_hi.size() != m_)

@@ -80,12 +80,6 @@
 
 #include "interval/interval_model.hpp"
 
-#if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
-#define SCL_INTERVAL_AVX2 1  // AVX2 kernels, chosen at run time (detail::cpu_has_avx2)
-#else
-#define SCL_INTERVAL_AVX2 0
-#endif
-
 #if defined(__FAST_MATH__)
 #error "scl::interval: the enclosures are proven for IEEE arithmetic; do not build with -ffast-math"
 #endif
@@ -215,13 +209,6 @@ class Propagator {
   /// counts): how often saturation switched the closed loop, cached or not.
   int last_switches() const { return last_switches_; }
 
-  /// Whether the projection may use the AVX2 kernels (enclosure at nx = 4, 6, 8; pre-saturation
-  /// of m = 2..4 input rows) on a CPU that has AVX2. They do the same operations in the same
-  /// order as the SSE2 code, lane by lane, without fused multiply-adds: the results are bitwise
-  /// the same either way (tested). On by default where the CPU has AVX2.
-  void use_avx2(bool on);
-  bool uses_avx2() const { return avx2_; }
-
   static constexpr int kGainSlots = 16;  ///< gains whose |K| and closed loops are cached
   static constexpr int kLoopSlots = 32;  ///< cached (gain, L) closed loops
 
@@ -287,20 +274,7 @@ class Propagator {
                      const Eigen::Ref<const Eigen::VectorXd>& r, const Inputs& input,
                      Eigen::Ref<Eigen::VectorXd> out_mid, Eigen::Ref<Eigen::VectorXd> out_rad) const;
 
-#if SCL_INTERVAL_AVX2
-  /// presaturation_rows<M> (M = 1..4) in one 4-lane vector: the same bits.
-  template <int M>
-  __attribute__((target("avx2,no-fma"))) void presaturation_rows_avx2(
-      const GainSlot& g, const double* em, const double* er, const double* c, const double* r,
-      double* lo, double* hi) const;
-  template <int N, class Inputs>
-  __attribute__((target("avx2,no-fma"))) void enclose_avx2(
-      const double* Mc, const double* A1, const double* A2, const double* c, const double* r,
-      const Inputs& input, double* out_mid, double* out_rad) const;
-#endif
-
   Eigen::Index nx_, m_, max_horizon_;
-  bool avx2_{false};
   RoundingConstants rc_;
   bool has_model_{false};
   IntervalModel model_;
@@ -322,8 +296,6 @@ class Propagator {
 // ---- hot path (inline so that every caller's allocation checks see it) ----
 
 namespace detail {
-/// The CPU and OS support AVX2 (false where scl cannot tell, or off x86).
-bool cpu_has_avx2();
 [[noreturn]] void throw_invalid(const std::string& what);
 [[noreturn]] void throw_logic(const std::string& what);
 inline bool overlaps(const double* a, Eigen::Index na, const double* b, Eigen::Index nb) {
@@ -572,18 +544,6 @@ void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
   // order, the sums in registers. Not beyond: at nx = 14 (the quadrotor's safe stages) Eigen's
   // fixed-size column operations are no longer inlined and cost more than the run-time loop
   // (callgrind, quadrotor safe curriculum: 8.1e9 instructions against 6.8e9).
-#if SCL_INTERVAL_AVX2
-  if (avx2_) {
-    const double *mc = Mc.data(), *a1 = A1.data(), *a2 = A2.data(), *cp = c.data(), *rp = r.data();
-    double *om = out_mid.data(), *orad = out_rad.data();
-    switch (nx_) {
-      case 4: return enclose_avx2<4>(mc, a1, a2, cp, rp, input, om, orad);
-      case 6: return enclose_avx2<6>(mc, a1, a2, cp, rp, input, om, orad);
-      case 8: return enclose_avx2<8>(mc, a1, a2, cp, rp, input, om, orad);
-      default: break;
-    }
-  }
-#endif
   switch (nx_) {
     case 2: return enclose_fixed<2>(Mc, A1, A2, c, r, input, out_mid, out_rad);
     case 3: return enclose_fixed<3>(Mc, A1, A2, c, r, input, out_mid, out_rad);
@@ -654,130 +614,6 @@ void Propagator::enclose_fixed(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd&
   Eigen::Map<Col>(out_mid.data()) = om;  // fixed-size stores (an assignment to the Ref is a memcpy call)
   Eigen::Map<Col>(out_rad.data()) = orad;
 }
-
-#if SCL_INTERVAL_AVX2
-namespace detail {
-typedef double v4d __attribute__((vector_size(32)));
-typedef double v2d __attribute__((vector_size(16)));
-}  // namespace detail
-
-template <int M>
-__attribute__((target("avx2,no-fma"))) void Propagator::presaturation_rows_avx2(
-    const GainSlot& g, const double* em, const double* er, const double* c, const double* r,
-    double* lo, double* hi) const {
-  using detail::v4d;
-  static_assert(M >= 1 && M <= 4, "one 4-lane vector");
-  double e4[4] = {0.0, 0.0, 0.0, 0.0}, r4[4] = {0.0, 0.0, 0.0, 0.0};
-  for (int k = 0; k < M; ++k) {
-    e4[k] = em[k];
-    r4[k] = er[k];
-  }
-  v4d p, q, P;
-  std::memcpy(&p, e4, sizeof p);
-  std::memcpy(&q, r4, sizeof q);
-  for (int k = 0; k < 4; ++k) e4[k] = std::abs(e4[k]);
-  std::memcpy(&P, e4, sizeof P);
-  const double* kc = g.K4.data();
-  const double* ak = g.absK4.data();
-  for (Eigen::Index j = 0; j < nx_; ++j, kc += 4, ak += 4) {
-    const double cj = c[j], rj = r[j], acj = std::abs(cj);
-    v4d kv, av;
-    std::memcpy(&kv, kc, sizeof kv);
-    std::memcpy(&av, ak, sizeof av);
-    p = p - kv * v4d{cj, cj, cj, cj};
-    q = q + av * v4d{rj, rj, rj, rj};
-    P = P + av * v4d{acj, acj, acj, acj};
-  }
-  const v4d d = (v4d{rc_.phi, rc_.phi, rc_.phi, rc_.phi} * q +
-                 v4d{rc_.psi, rc_.psi, rc_.psi, rc_.psi} * P) +
-                v4d{rc_.eta, rc_.eta, rc_.eta, rc_.eta};
-  const v4d a = p - d, b = p + d;
-  for (int k = 0; k < M; ++k) {
-    lo[k] = next_down(a[k]);
-    hi[k] = next_up(b[k]);
-  }
-}
-
-template <int N, class Inputs>
-__attribute__((target("avx2,no-fma"))) void Propagator::enclose_avx2(
-    const double* Mc, const double* A1, const double* A2, const double* c, const double* r,
-    const Inputs& input, double* out_mid, double* out_rad) const {
-  // enclose_fixed<N> in 4-lane blocks (and a 2-lane tail for N = 6): per entry the same
-  // products and sums in the same order, so the same bits; no FMA (target "no-fma").
-  static_assert(N == 4 || N == 6 || N == 8, "AVX2 kernel sizes");
-  using detail::v2d;
-  using detail::v4d;
-  constexpr int B = N / 4;
-  constexpr bool kTail = N % 4 == 2;
-  v4d om[B], orad[B];
-  for (int b = 0; b < B; ++b) om[b] = orad[b] = v4d{0.0, 0.0, 0.0, 0.0};
-  v2d omt{0.0, 0.0}, oradt{0.0, 0.0};
-  double scale = 1.0;
-  for (int j = 0; j < N; ++j) {
-    const double cj = c[j], rj = r[j], crj = std::abs(cj) + rj;
-    scale += crj;
-    const double* mc = Mc + j * N;
-    const double* a1 = A1 + j * N;
-    const double* a2 = A2 + j * N;
-    const v4d c4{cj, cj, cj, cj}, r4{rj, rj, rj, rj}, cr4{crj, crj, crj, crj};
-    for (int b = 0; b < B; ++b) {
-      v4d x, y, z;
-      std::memcpy(&x, mc + 4 * b, sizeof x);
-      std::memcpy(&y, a1 + 4 * b, sizeof y);
-      std::memcpy(&z, a2 + 4 * b, sizeof z);
-      om[b] = om[b] + x * c4;
-      orad[b] = orad[b] + (y * r4 + z * cr4);
-    }
-    if constexpr (kTail) {
-      v2d x, y, z;
-      std::memcpy(&x, mc + 4 * B, sizeof x);
-      std::memcpy(&y, a1 + 4 * B, sizeof y);
-      std::memcpy(&z, a2 + 4 * B, sizeof z);
-      omt = omt + x * v2d{cj, cj};
-      oradt = oradt + (y * v2d{rj, rj} + z * v2d{crj, crj});
-    }
-  }
-  for (Eigen::Index k = 0; k < m_; ++k) {
-    const InputRow w = input(k);
-    const double* bc = model_.Bc.data() + k * N;
-    const double* a3 = A3_.data() + k * N;
-    const double* a4 = A4_.data() + k * N;
-    const double* a5 = A5_.data() + k * N;
-    const v4d mid4{w.mid, w.mid, w.mid, w.mid}, rad4{w.rad, w.rad, w.rad, w.rad},
-        mag4{w.mag, w.mag, w.mag, w.mag}, abs4{w.abs, w.abs, w.abs, w.abs};
-    for (int b = 0; b < B; ++b) {
-      v4d x, y, z, u;
-      std::memcpy(&x, bc + 4 * b, sizeof x);
-      std::memcpy(&y, a3 + 4 * b, sizeof y);
-      std::memcpy(&z, a4 + 4 * b, sizeof z);
-      std::memcpy(&u, a5 + 4 * b, sizeof u);
-      om[b] = om[b] + x * mid4;
-      orad[b] = orad[b] + ((y * rad4 + z * mag4) + u * abs4);
-    }
-    if constexpr (kTail) {
-      v2d x, y, z, u;
-      std::memcpy(&x, bc + 4 * B, sizeof x);
-      std::memcpy(&y, a3 + 4 * B, sizeof y);
-      std::memcpy(&z, a4 + 4 * B, sizeof z);
-      std::memcpy(&u, a5 + 4 * B, sizeof u);
-      omt = omt + x * v2d{w.mid, w.mid};
-      oradt = oradt + ((y * v2d{w.rad, w.rad} + z * v2d{w.mag, w.mag}) + u * v2d{w.abs, w.abs});
-    }
-    scale += w.mag + w.abs;
-  }
-  const double es = rc_.eta * scale;
-  for (int b = 0; b < B; ++b) {
-    orad[b] = orad[b] + v4d{es, es, es, es};
-    std::memcpy(out_mid + 4 * b, &om[b], sizeof om[b]);
-    std::memcpy(out_rad + 4 * b, &orad[b], sizeof orad[b]);
-  }
-  if constexpr (kTail) {
-    oradt = oradt + v2d{es, es};
-    std::memcpy(out_mid + 4 * B, &omt, sizeof omt);
-    std::memcpy(out_rad + 4 * B, &oradt, sizeof oradt);
-  }
-}
-#endif
 
 inline void Propagator::step(const Eigen::Ref<const Eigen::VectorXd>& x_mid,
                              const Eigen::Ref<const Eigen::VectorXd>& x_rad,
@@ -867,13 +703,6 @@ int Propagator::project(const Eigen::Ref<const Eigen::MatrixXd>& K,
     const double* c = tube_mid_.data() + (j - 1) * n;
     const double* r = tube_rad_.data() + (j - 1) * n;
     double los[64], his[64];  // m_ <= 63 (constructor)
-#if SCL_INTERVAL_AVX2
-    if (avx2_ && m_ >= 2 && m_ <= 4) {
-      if (m_ == 2) presaturation_rows_avx2<2>(g, e_mid.data(), e_rad.data(), c, r, los, his);
-      else if (m_ == 3) presaturation_rows_avx2<3>(g, e_mid.data(), e_rad.data(), c, r, los, his);
-      else presaturation_rows_avx2<4>(g, e_mid.data(), e_rad.data(), c, r, los, his);
-    } else
-#endif
     switch (m_) {
       case 1: presaturation_rows<1>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
       case 2: presaturation_rows<2>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;

@@ -776,53 +776,6 @@ TEST_CASE("the closed-loop cache gives the tubes of an uncached projection, bit 
   CHECK(switching >= 300);           // ... also across changes of L
 }
 
-TEST_CASE("the AVX2 kernels give the SSE2 code's tubes, bit for bit", "[interval]") {
-  // The enclosure (nx = 4, 6, 8) and the pre-saturation of m = 2..4 input rows.
-  if (!scl::interval::detail::cpu_has_avx2()) {
-    WARN("this CPU has no AVX2: only the SSE2 code runs here");
-    return;
-  }
-  scl::Rng rng(31);
-  const auto same_bits = [](const VectorXd& a, const VectorXd& b) {
-    const auto bytes = sizeof(double) * static_cast<std::size_t>(a.size());
-    return a.size() == b.size() && std::memcmp(a.data(), b.data(), bytes) == 0;
-  };
-  int compared = 0, switching = 0;
-  for (const Index nx : {Index{4}, Index{5}, Index{6}, Index{8}, Index{14}}) {
-    for (const Index m : {Index{1}, Index{2}, Index{3}, Index{4}, Index{6}}) {
-      for (int rep = 0; rep < 20; ++rep) {
-        const MatrixXd Bc = normal_matrix(rng, nx, m, 0.5), K = normal_matrix(rng, m, nx, 0.5);
-        const MatrixXd Tc = contraction(rng, nx, 0.9) + Bc * K;
-        const IntervalModel model{Tc, radius_matrix(rng, Tc, 1e-3, 0.2), Bc,
-                                  radius_matrix(rng, Bc, 1e-3, 0.2)};
-        const VectorXd c = normal_matrix(rng, nx, 1, 1.0), r = VectorXd::Constant(nx, 0.01);
-        const VectorXd em = VectorXd::Constant(m, 0.01), er = VectorXd::Constant(m, 0.02);
-        const double bound = rep % 2 == 0 ? kInf : 0.5 * (K * c).cwiseAbs().maxCoeff();
-        Propagator sse(nx, m, kHorizon), avx(nx, m, kHorizon);
-        sse.use_avx2(false);
-        REQUIRE_FALSE(sse.uses_avx2());
-        REQUIRE(avx.uses_avx2());
-        for (Propagator* p : {&sse, &avx}) {
-          p->set_model(model);
-          p->set_bounds(VectorXd::Constant(m, -bound), VectorXd::Constant(m, bound));
-        }
-        const auto all = [](int, const auto&, const auto&) { return true; };
-        REQUIRE(sse.project(K, em, er, c, r, kHorizon, all) == kHorizon);
-        REQUIRE(avx.project(K, em, er, c, r, kHorizon, all) == kHorizon);
-        INFO("nx " << nx << ", m " << m << ", rep " << rep);
-        for (int j = 1; j <= kHorizon; ++j) {
-          CHECK(same_bits(sse.mid(j), avx.mid(j)));
-          CHECK(same_bits(sse.rad(j), avx.rad(j)));
-        }
-        if (sse.last_switches() > 1) ++switching;
-        ++compared;
-      }
-    }
-  }
-  CHECK(compared == 500);
-  CHECK(switching >= 25);
-}
-
 TEST_CASE("the compile-time-size projection agrees with the run-time-size loop", "[interval]") {
   // nx = 2..8 take compile-time-size code (enclose, and rebuild for nx = 4, 6, 8); larger nx
   // and the padded nx = 17 the run-time-size loops. The same system padded with 17 − nx
