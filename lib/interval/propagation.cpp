@@ -77,7 +77,6 @@ Propagator::Propagator(Eigen::Index nx, Eigen::Index m, Eigen::Index max_horizon
   gains_.resize(kGainSlots);
   for (GainSlot& g : gains_) {
     g.K.setZero(m, nx);
-    g.absK.setZero(m, nx);
     g.K4.setZero(4, nx);  // rows >= m stay zero
     g.absK4.setZero(4, nx);
   }

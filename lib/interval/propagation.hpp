@@ -225,11 +225,11 @@ class Propagator {
   void check_policy(const char* where, const Eigen::Ref<const Eigen::MatrixXd>& K,
                     const Eigen::Ref<const Eigen::VectorXd>& e_mid,
                     const Eigen::Ref<const Eigen::VectorXd>& e_rad) const;
-  /// A gain seen by project(): K (its bits identify it) and |K|.
+  /// A gain seen by project(): K (its bits identify it) and, for m <= 4, K and |K| padded.
   struct GainSlot {
     std::uint64_t id{0};  ///< 0: empty; otherwise unique over the Propagator's life
     std::uint64_t hash{0}, used{0};
-    Eigen::MatrixXd K, absK;
+    Eigen::MatrixXd K;
     Eigen::MatrixXd K4, absK4;  ///< 4 x nx, K and |K| padded with zero rows (m <= 4)
   };
   /// Mĉ, A1, A2 of one gain and one set L (bit k: row k in L).
@@ -444,10 +444,9 @@ inline Propagator::GainSlot& Propagator::gain_slot(const Eigen::Ref<const Eigen:
   for (Eigen::Index j = 0; j < nx_; ++j)
     for (Eigen::Index k = 0; k < m_; ++k) {
       g.K(k, j) = K(k, j);
-      g.absK(k, j) = std::abs(K(k, j));
       if (m_ <= 4) {
-        g.K4(k, j) = g.K(k, j);
-        g.absK4(k, j) = g.absK(k, j);
+        g.K4(k, j) = K(k, j);
+        g.absK4(k, j) = std::abs(K(k, j));
       }
     }
   return g;
