@@ -7,6 +7,7 @@
 // Two costs of the safety layer are printed: SHERPA alone (the safe curriculum against the same
 // config with `safety: none`, its `sysid:` section still identifying the plant), and SHERPA with
 // its identifier (against `safety: none`, where the identifier is off as well).
+// `--set` overrides apply to those three cases only (e.g. a SHERPA option, to measure its cost).
 #include <fmt/format.h>
 #include <time.h>
 #include <unistd.h>
@@ -58,11 +59,15 @@ struct Timing {
 void add_bench_command(CLI::App& app, Globals& globals) {
   auto repeats = std::make_shared<int>(3);
   auto seeds = std::make_shared<int>(5);
+  auto sets = std::make_shared<std::vector<std::string>>();
   CLI::App* cmd = app.add_subcommand("bench", "benchmark: simulated seconds per wall second, one thread");
   cmd->add_option("--repeats", *repeats, "timed repetitions per case (median reported)")->check(CLI::Range(1, 1000));
   cmd->add_option("--seeds", *seeds, "seeds per case, run back to back (1..N)")->check(CLI::Range(1, 1000));
-  cmd->callback([repeats, seeds, &globals]() {
-    const std::vector<BenchCase> cases = {
+  cmd->add_option("--set", *sets,
+                  "override a value of the msd/safe_curriculum cases (yaml.path=value, repeatable), "
+                  "applied before each case's own overrides");
+  cmd->callback([repeats, seeds, sets, &globals]() {
+    std::vector<BenchCase> cases = {
         {"msd/flat_online", "msd/flat_online", {}, 2.3},
         {"msd/curriculum", "msd/curriculum", {}, 7.0},
         {"msd/curriculum_noise", "msd/curriculum_noise", {}, 7.0},
@@ -75,6 +80,13 @@ void add_bench_command(CLI::App& app, Globals& globals) {
     fmt::print("{} seeds per case, median of {} repetitions, one thread\n", *seeds, *repeats);
     fmt::print("{:<22} {:>8} {:>11} {:>13} {:>13} {:>11} {:>9} {:>11}\n", "case", "sim [s]", "wall [ms]",
                "sim-s/wall-s", "sim-s/cpu-s", "no-record", "rec cost", "vs authors");
+    for (auto& c : cases)
+      if (std::string(c.config) == "msd/safe_curriculum") c.sets.insert(c.sets.begin(), sets->begin(), sets->end());
+    if (!sets->empty()) {
+      fmt::print("overrides of the msd/safe_curriculum cases:");
+      for (const auto& s : *sets) fmt::print(" --set {}", s);
+      fmt::print("\n");
+    }
     std::vector<experiment::RunSpec> specs;
     for (const auto& c : cases) specs.push_back(load_spec(c.config, c.sets, std::nullopt));
     const auto n_cases = cases.size();

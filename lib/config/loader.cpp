@@ -451,7 +451,7 @@ experiment::SafetySpec read_safety(const Field& f, const Signals& sig,
                        "action_tries", "max_backups", "perturbation", "random_probability",
                        "keep_excitation", "excitation_sigmas", "noise_in_initial", "noise_sigmas",
                        "include_supervisor", "model_backup", "model_backup_every", "last_resort",
-                       "excite_last_resort"});
+                       "excite_last_resort", "last_resort_search_every"});
   if (sig.inputs.size() > 63)
     f.fail("the sherpa filter supports at most 63 plant inputs, got " +
            std::to_string(sig.inputs.size()));
@@ -508,6 +508,8 @@ experiment::SafetySpec read_safety(const Field& f, const Signals& sig,
   if (auto v = m.get("include_supervisor")) s.include_supervisor = read_bool(*v);
   if (auto v = m.get("model_backup")) s.model_backup = read_bool(*v);
   if (auto v = m.get("excite_last_resort")) s.excite_last_resort = read_bool(*v);
+  if (auto v = m.get("last_resort_search_every"))
+    s.last_resort_search_every = static_cast<int>(read_integer(*v, 1, 1000000));
   if (auto v = m.get("model_backup_every")) s.model_backup_every = static_cast<int>(read_integer(*v, 1, 1000000));
   if (auto v = m.get("last_resort")) {
     s.last_resort = static_cast<experiment::LastResortSpec>(

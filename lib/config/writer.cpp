@@ -243,7 +243,8 @@ void write_stage(Block b, const experiment::StageSpec& s) {
         .add("model_backup", yes_no(sh->model_backup))
         .add("model_backup_every", std::to_string(sh->model_backup_every))
         .add("last_resort", kLast[static_cast<int>(sh->last_resort)])
-        .add("excite_last_resort", yes_no(sh->excite_last_resort));
+        .add("excite_last_resort", yes_no(sh->excite_last_resort))
+        .add("last_resort_search_every", std::to_string(sh->last_resort_search_every));
   } else {
     b.add("safety", "{type: none}");
   }

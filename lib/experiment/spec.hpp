@@ -107,6 +107,8 @@ struct SherpaSpec {
   int model_backup_every{50};
   LastResortSpec last_resort{LastResortSpec::kBackupGain};
   bool excite_last_resort{false};
+  /// scl option: in a run of last-resort steps, search every this many steps (1: every step).
+  int last_resort_search_every{1};
 };
 struct NoSafety {};
 using SafetySpec = std::variant<NoSafety, SherpaSpec>;

@@ -116,6 +116,7 @@ safety::SherpaParams sherpa_params(const SherpaSpec& sh, const StageSpec& spec, 
   p.include_supervisor = sh.include_supervisor;
   p.last_resort = static_cast<safety::LastResort>(static_cast<int>(sh.last_resort));
   p.excite_last_resort = sh.excite_last_resort;
+  p.search_every = sh.last_resort_search_every;
   p.model_backup = sh.model_backup;
   p.u_lower = sat.lower;
   p.u_upper = sat.upper;

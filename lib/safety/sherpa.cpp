@@ -14,6 +14,7 @@ Sherpa::Sherpa(const SherpaParams& params, std::uint64_t seed)
       nx_(params.noise_radius.size()),
       m_(params.u_lower.size()) {
   if (p_.h_min < 1 || p_.h_max < p_.h_min) throw std::invalid_argument("sherpa: need 1 <= h_min <= h_max");
+  if (p_.search_every < 1) throw std::invalid_argument("sherpa: need search_every >= 1");
   if (p_.excitation_radius.size() != m_ || p_.excitation_mean.size() != m_ || p_.u_upper.size() != m_)
     throw std::invalid_argument("sherpa: one excitation bound and saturation limit per input");
   prop_.set_bounds(p_.u_lower, p_.u_upper);
@@ -185,9 +186,16 @@ Decision Sherpa::filter(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u) {
     d.backup_source = plan_source_;
     return d;
   }
+  // In a last-resort streak, search on every search_every-th step only.
+  if (streak_ % p_.search_every != 0) {
+    ++streak_;
+    last_resort(in, u, &d);
+    return d;
+  }
   int tried = 0;
   // Approve: the agent's own action.
   if (certify_action(u, in.K_policy, &tried)) {
+    streak_ = 0;
     adopt_found(&d);
     d.mode = Mode::kApprove;
     d.candidates_tried = tried;
@@ -201,6 +209,7 @@ Decision Sherpa::filter(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u) {
     if (certify_action(u_try_, in.K_policy, &t)) {
       tried += t;
       u = u_try_;
+      streak_ = 0;
       adopt_found(&d);
       d.mode = Mode::kSuggest;
       d.candidates_tried = tried;
@@ -214,12 +223,20 @@ Decision Sherpa::filter(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u) {
     apply_gain(plan_K_, in, u);
     plan_steps_ = found_steps_ - 1;
     found_steps_ = 0;  // a plan is followed once; afterwards only the last resort remains
+    streak_ = 0;
     d.mode = Mode::kBackup;
     d.backup_steps_left = plan_steps_;
     d.backup_index = plan_index_;
     d.backup_source = plan_source_;
     return d;
   }
+  ++streak_;
+  last_resort(in, u, &d);
+  return d;
+}
+
+void Sherpa::last_resort(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u, Decision* dp) const {
+  Decision& d = *dp;
   d.mode = Mode::kLastResort;
   switch (p_.last_resort) {
     case LastResort::kBackupGain:
@@ -241,7 +258,6 @@ Decision Sherpa::filter(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u) {
   }
   if (p_.excite_last_resort && !p_.keep_excitation && p_.last_resort != LastResort::kPassThrough)
     for (int r : p_.agent_rows) u(r) = std::min(p_.u_upper(r), std::max(p_.u_lower(r), u(r) + in.excitation(r)));
-  return d;
 }
 
 }  // namespace scl::safety

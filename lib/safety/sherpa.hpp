@@ -57,6 +57,10 @@ struct SherpaParams {
   /// agent rows, so the data the agent learns from stays excited through long interventions.
   /// Without keep_excitation the original drops it; with keep_excitation the gains carry it.
   bool excite_last_resort{false};
+  /// scl option: in a run of consecutive last-resort steps, search (approve, then suggest) on
+  /// every `search_every`-th step only; the steps between apply the last resort at once
+  /// (candidates_tried 0). 1: search every step, as the original.
+  int search_every{1};
   Eigen::VectorXd u_lower, u_upper;   ///< saturation, m
   std::vector<int> agent_rows;        ///< input rows the filter may change
 };
@@ -90,6 +94,8 @@ class Sherpa final : public SafetyFilter {
   /// Makes the last found backup the plan and reports it in d.
   void adopt_found(Decision* d);
   void last_resort_fallback(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u, Decision* d) const;
+  /// The last-resort mode (SherpaParams::last_resort) into u and d.
+  void last_resort(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u, Decision* d) const;
   /// Stores K in the bounded ring; returns its slot.
   int remember(const Eigen::Ref<const Eigen::MatrixXd>& K);
 
@@ -107,6 +113,7 @@ class Sherpa final : public SafetyFilter {
   int store_next_{0}, store_size_{0};
   Eigen::MatrixXd plan_K_, found_K_;     ///< backup being followed, last found
   int plan_steps_{0}, found_steps_{0};
+  int streak_{0};                        ///< consecutive last-resort steps so far
   int plan_index_{-1}, found_slot_{-1};
   BackupSource plan_source_{BackupSource::kNone}, found_source_{BackupSource::kNone};
   bool have_plan_gain_{false};

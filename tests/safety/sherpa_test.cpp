@@ -235,3 +235,37 @@ TEST_CASE("last resort model_gain applies the model gain when nothing is certifi
   filter.set_model_gain(K_model);
   CHECK_FALSE(filter.has_model_gain());
 }
+
+TEST_CASE("search_every: a last-resort streak searches on every n-th step only", "[safety]") {
+  // Visited states fill the SSS, but δ is so small that no projection ends close to one: every
+  // search fails after projecting candidates, so every step is a last resort.
+  SherpaParams p = params();
+  p.delta = Eigen::VectorXd::Constant(2, 1e-9);
+  Eigen::VectorXd X(2), e = Eigen::VectorXd::Zero(1), u(1);
+  X << 0.2, 0.05;
+  const Eigen::MatrixXd K = stabilising_gain();
+  const double fallback = std::clamp(-(K * X)(0), -1.0, 1.0);  // the agent's gain, no certificate yet
+  for (int every : {1, 3}) {
+    p.search_every = every;
+    Sherpa filter(p, 5);
+    filter.set_model(double_integrator());
+    for (int k = 0; k < 100; ++k) {
+      Eigen::VectorXd V(2);
+      V << 0.6 * std::sin(0.1 * k), 0.3 * std::cos(0.1 * k);
+      filter.observe(V);
+    }
+    for (int k = 0; k < 9; ++k) {
+      u(0) = 0.7;  // the agent's proposal
+      const Decision d = filter.filter(StepInput{X, K, e}, u);
+      INFO("search_every " << every << ", step " << k);
+      CHECK(d.mode == Mode::kLastResort);
+      CHECK(u(0) == Approx(fallback));
+      if (k % every == 0)
+        CHECK(d.candidates_tried > 0);
+      else
+        CHECK(d.candidates_tried == 0);
+    }
+  }
+  p.search_every = 0;
+  CHECK_THROWS_AS(Sherpa(p, 1), std::invalid_argument);
+}
