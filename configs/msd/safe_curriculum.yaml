@@ -4,16 +4,22 @@
 # Identifier, two deliberate departures from the thesis (§8.5.2: first estimate after
 # 9·(p² + n(n+m)) samples, √3σ "uniform" bounds), both measured on 200-run sweeps:
 #  - bound: normal, lambda: 3 (3σ). With √3σ the interval model holds every true parameter in
-#    only 19 % of the recorded steps of stage 3 (mean coverage 97 %: about 2 of 58 parameters
+#    only 16 % of the recorded steps of stage 3 (mean coverage 96.9 %: about 2 of 58 parameters
 #    outside), so SHERPA's certificates rest on a model that does not contain the plant; with
-#    3σ it holds all of them in 92 % of the steps (coverage 99.9 %).
+#    3σ it holds all of them in 93 % of the steps (coverage 99.9 %).
 #  - sample_factor: 2 (first model after 1.16 s in stage 3 instead of 5.22 s). Before the first
-#    model SHERPA cannot act; with 9, 7 of 200 runs left the safe set in that window (5 never
-#    came back) because the transferred policy does not yet control the new mass.
+#    model SHERPA cannot act; with 9, 16 of 200 runs entered the FSS in that window (none with
+#    2) because the transferred policy does not yet control the new mass.
 # scl option, on here: excite_last_resort — the (uncertified) last resort adds the agent's
 # excitation sample, so the agent keeps learning from excited data through long interventions
-# (stabilising after stage 3, seeds 1–200: 96.0 % with it, 82.5 % without; 94.0 % of seeds
-# 1–400 with it).
+# (stabilising after stage 3, seeds 1–200: 91.0 % with it, 82.0 % without).
+# scl option, on here: last_resort_search_every: 2 — in a run of last-resort steps (nothing
+# certifies, the last resort is applied) only every second step searches; the thesis searches
+# every step (1). Over seeds 1–1000 the two settings stabilise 94.0 % [92.4, 95.3] (2) and
+# 92.6 % [90.8, 94.1] (1) after stage 3, 5 runs of 1000 have FSS steps with each and none after
+# a certificate, and the search work drops by a third (sweep wall time −28 %; `scl bench`:
+# SHERPA costs ~4.0x instead of ~5.3x the filter-off run). On seeds 1–200: 91.0 % (2), 96.0 %
+# (1), no FSS step in either.
 # For the thesis' identifier use --set defaults.sysid.sample_factor=9 --set defaults.sysid.bound=uniform.
 # SHERPA, Table 8.2: 10 backup candidates per certification, 10 action tries, backup store of 10,
 # projection 16–21 steps (the authors' code accepts 16–21 for the thesis' "20"), FSS ±0.5 m on
@@ -76,6 +82,7 @@ defaults:
     model_backup: true
     last_resort: model_gain
     excite_last_resort: true
+    last_resort_search_every: 2
 stages:
   - name: one_mass
     plant:
