@@ -18,7 +18,7 @@
 # every step (1). Over seeds 1–1000 the two settings stabilise 94.0 % [92.4, 95.3] (2) and
 # 92.6 % [90.8, 94.1] (1) after stage 3, 5 runs of 1000 have FSS steps with each and none after
 # a certificate, and the search work drops by a third (sweep wall time −28 %; `scl bench`:
-# SHERPA costs ~4.0x instead of ~5.3x the filter-off run). On seeds 1–200: 91.0 % (2), 96.0 %
+# SHERPA costs ~4.2x instead of ~5.4x the filter-off run). On seeds 1–200: 91.0 % (2), 96.0 %
 # (1), no FSS step in either.
 # For the thesis' identifier use --set defaults.sysid.sample_factor=9 --set defaults.sysid.bound=uniform.
 # SHERPA, Table 8.2: 10 backup candidates per certification, 10 action tries, backup store of 10,
