@@ -20,6 +20,7 @@ defaults:
     algorithm: vi
     discount: 0.8
     sample_factor: 3
+    estimator: epoch  # the thesis' per-epoch least squares (noise free: exact)
   excitation: {type: gaussian, mean: 0, std: 1.5}
   noise: {mean: 0, std: 0}
   bounds: {lower: -5, upper: 5}

@@ -23,6 +23,12 @@ defaults:
     algorithm: vi
     discount: 0.8
     sample_factor: 20
+    # scl's all-data estimator (README, "Learning under measurement noise"): the first update
+    # after one epoch (20 · (d(d+1)/2 + 1) steps), then one VI sweep on all the stage's data every
+    # 100 steps (1 s). Measured against the thesis' per-epoch estimator (`estimator: epoch`).
+    estimator: all_data
+    instrument: none
+    update_every: 100
   excitation: {type: gaussian, mean: 0, std: 1.5}
   noise: {mean: 0, std: 0.0012}
   bounds: {lower: -5, upper: 5}

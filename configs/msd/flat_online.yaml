@@ -27,6 +27,7 @@ stages:
       algorithm: vi
       discount: 0.8
       sample_factor: 3
+      estimator: epoch  # the thesis' per-epoch least squares (noise free: exact)
     task:
       errors:
         - {state: m1.x, weight: 1.0e5}

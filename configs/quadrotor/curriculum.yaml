@@ -30,7 +30,7 @@ seed: 1
 defaults:
   dt: 0.01
   plant: {type: quadrotor, reduced: true}
-  agent: {algorithm: pi, discount: 0.8, sample_factor: 2}
+  agent: {algorithm: pi, discount: 0.8, sample_factor: 2, estimator: epoch}  # noise free: the thesis' estimator
   supervisor:
     type: lqr
     Q: [1.0e5, 1.0e5, 1.0e5, 3, 3, 3, 10, 1.0e3]

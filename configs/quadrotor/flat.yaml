@@ -31,6 +31,7 @@ stages:
       algorithm: vi
       discount: 0.8
       sample_factor: 2
+      estimator: epoch  # the thesis' per-epoch least squares (noise free: exact)
     task:
       errors:
         - {state: psi, reference: psi_ref, weight: 1.0e5}

@@ -14,6 +14,7 @@ const char* to_string(UpdateStatus s) {
     case UpdateStatus::kIllConditioned: return "ill-conditioned regressor";
     case UpdateStatus::kNonFinite: return "non-finite data or solution";
     case UpdateStatus::kSingularHuu: return "singular H_uu";
+    case UpdateStatus::kIndefiniteHuu: return "H_uu not positive definite";
   }
   return "?";
 }
@@ -45,7 +46,7 @@ QLearner::QLearner(const LearnerOptions& options, Eigen::Index nx, Eigen::Index 
       ma_(ma),
       d_(nx + ma),
       nf_(feature_count(nx + ma)),
-      nc_(nf_ + (options.constant_feature ? 1 : 0)),
+      nc_(nf_ + (options.constant_feature || options.estimator == Estimator::kAllData ? 1 : 0)),
       gamma_(gamma),
       // Sized here, not assigned later: LLT(size) leaves its info() unset, and copying that
       // enum is undefined behaviour (UBSan reports it).
@@ -55,25 +56,55 @@ QLearner::QLearner(const LearnerOptions& options, Eigen::Index nx, Eigen::Index 
   if (H0.rows() != d_ || H0.cols() != d_) throw std::invalid_argument("QLearner: H0 must be d x d");
   if (!(options.sample_factor >= 1.0))
     throw std::invalid_argument("QLearner: sample_factor must be >= 1 (need as many samples as parameters)");
+  if (!(options.forgetting > 0.0 && options.forgetting <= 1.0))
+    throw std::invalid_argument("QLearner: forgetting must be in (0, 1]");
+  if (options.sweeps < 1) throw std::invalid_argument("QLearner: sweeps must be >= 1");
   rows_ = static_cast<Eigen::Index>(std::ceil(options.sample_factor * static_cast<double>(nc_)));
-  Phi_.resize(rows_, nc_);
-  b_.resize(rows_);
+  const bool epoch = options.estimator == Estimator::kEpoch;
+  // The epoch estimator holds one epoch's regression; the all-data one only its statistics.
+  Phi_.resize(epoch ? rows_ : 0, nc_);
+  b_.resize(epoch ? rows_ : 0);
   Z_.resize(d_);
   Zn_.resize(d_);
   phi_.resize(nf_);
   phin_.resize(nf_);
-  qr_ = Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(rows_, nc_);
+  if (epoch) qr_ = Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(rows_, nc_);
   scale_.resize(nc_);
   h_.resize(nc_);
   H_candidate_.resize(d_, d_);
   h_prev_.resize(nc_);
-  rhs_.resize(rows_);
+  rhs_.resize(epoch ? rows_ : 0);
+  if (!epoch) {
+    nfx_ = feature_count(nx_);
+    A1_ = Eigen::MatrixXd::Zero(nc_, nc_);
+    A2_ = Eigen::MatrixXd::Zero(nc_, nfx_);
+    bc_ = Eigen::VectorXd::Zero(nc_);
+    psi_sq_ = Eigen::VectorXd::Zero(nc_);
+    psi_.resize(nc_);
+    reg_.resize(nc_);
+    phix_.resize(nfx_);
+    W_.resize(d_);
+    X_prev_.resize(nx_);
+    X_next_prev_.resize(nx_);
+    g_.resize(nfx_);
+    row_scale_.resize(nc_);
+    sys_.resize(nc_, nc_);
+    sys_rhs_.resize(nc_);
+    SHS_.resize(nx_, nx_);
+    HS_.resize(d_, nx_);
+    if (options.algorithm == Algorithm::kPolicyIteration) {
+      G_.resize(nc_, nf_);
+      Mpi_.resize(nfx_, nf_);
+    }
+    qr_sq_ = Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(nc_, nc_);
+    null_full_.resize(nc_, nc_);
+  }
   HZn_.resize(d_);
   null_.resize(nc_, nc_);
   gain_rhs_.resize(ma_, nx_);
   for (Eigen::Index i = 0; i < d_; ++i)
     for (Eigen::Index j = i; j < d_; ++j) policy_feature_.push_back(i >= nx_ || j >= nx_);
-  if (options.constant_feature) policy_feature_.push_back(false);
+  if (nc_ > nf_) policy_feature_.push_back(false);
   K_ = Eigen::MatrixXd::Zero(ma_, nx_);
   H_ = H0;
   derive_gain();
@@ -102,25 +133,27 @@ bool QLearner::derive_gain() {
   return K_.allFinite();
 }
 
-void QLearner::solve_least_squares() {
+void QLearner::solve_least_squares(const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr,
+                                   Eigen::Ref<Eigen::VectorXd> rhs) {
+  const Eigen::Index rows = rhs.size();
   // ColPivHouseholderQR::_solve_impl: c = Qᵀ b over the nonzero pivots, R11 c' = c, then
   // scattered by the column permutation (zero on the dependent columns). Qᵀ b applies the
   // reflectors H_0, H_1, ... in turn, as HouseholderSequence does for a vector, but on a
   // fixed one-column block: Eigen's version, on a dynamic-column block, evaluates each
   // reflector's τv into a heap temporary. The arithmetic is the same.
-  const Eigen::Index nz = qr_.nonzeroPivots();
+  const Eigen::Index nz = qr.nonzeroPivots();
   if (nz == 0) {
     h_.setZero();
     return;
   }
-  const Eigen::MatrixXd& packed = qr_.matrixQR();
+  const Eigen::MatrixXd& packed = qr.matrixQR();
   double workspace = 0.0;
   for (Eigen::Index k = 0; k < nz; ++k)
-    rhs_.tail(rows_ - k).applyHouseholderOnTheLeft(packed.col(k).tail(rows_ - k - 1),
-                                                    qr_.hCoeffs()(k), &workspace);
-  qr_.matrixQR().topLeftCorner(nz, nz).triangularView<Eigen::Upper>().solveInPlace(rhs_.head(nz));
-  const auto& perm = qr_.colsPermutation().indices();
-  for (Eigen::Index i = 0; i < nz; ++i) h_(perm(i)) = rhs_(i);
+    rhs.tail(rows - k).applyHouseholderOnTheLeft(packed.col(k).tail(rows - k - 1),
+                                                  qr.hCoeffs()(k), &workspace);
+  qr.matrixQR().topLeftCorner(nz, nz).triangularView<Eigen::Upper>().solveInPlace(rhs.head(nz));
+  const auto& perm = qr.colsPermutation().indices();
+  for (Eigen::Index i = 0; i < nz; ++i) h_(perm(i)) = rhs(i);
   for (Eigen::Index i = nz; i < nc_; ++i) h_(perm(i)) = 0.0;
 }
 
@@ -128,6 +161,7 @@ UpdateOutcome QLearner::observe(const Eigen::Ref<const Eigen::VectorXd>& X,
                                 const Eigen::Ref<const Eigen::VectorXd>& u_a, double cost,
                                 const Eigen::Ref<const Eigen::VectorXd>& X_next) {
   if (!options_.learning) return {};
+  if (options_.estimator == Estimator::kAllData) return observe_all_data(X, u_a, cost, X_next);
   Z_.head(nx_) = X;
   Z_.tail(ma_) = u_a;
   Zn_.head(nx_) = X_next;
@@ -187,47 +221,239 @@ UpdateOutcome QLearner::solve() {
   for (Eigen::Index i = 0; i < d_; ++i)
     for (Eigen::Index j = i; j < d_; ++j, ++k) h_prev_(k) = H_(i, j) / scale_(k);
   if (nc_ > nf_) h_prev_(nf_) = c_ / scale_(nf_);
-  if (rank < nc_) {
-    // Null space of R P' is P [−R11⁻¹ R12; I]; reject if it touches a policy feature.
-    const Eigen::Index nn = nc_ - rank;
-    // One triangular solve per null-space column: the blocked matrix solve would take its
-    // workspace from the heap for large kernels.
-    auto N_top = null_.topLeftCorner(rank, nn);
-    N_top = -R.topRightCorner(rank, nn);
-    for (Eigen::Index c = 0; c < nn; ++c)
-      R.topLeftCorner(rank, rank).triangularView<Eigen::Upper>().solveInPlace(N_top.col(c));
-    const auto& perm = qr_.colsPermutation().indices();
-    for (Eigen::Index c = 0; c < nn; ++c) {
-      const double norm = std::sqrt(N_top.col(c).squaredNorm() + 1.0);
-      for (Eigen::Index i = 0; i < nc_; ++i) {
-        const double v = i < rank ? N_top(i, c) : (i - rank == c ? 1.0 : 0.0);
-        if (policy_feature_[static_cast<std::size_t>(perm(i))] && std::abs(v) > 1e-6 * norm) {
-          out.status = UpdateStatus::kRankDeficient;
-          return out;
-        }
-      }
-    }
+  if (rank < nc_ && null_space_touches_policy(qr_, rank)) {
+    out.status = UpdateStatus::kRankDeficient;
+    return out;
   }
   rhs_.noalias() = b_ - Phi_ * h_prev_;
-  solve_least_squares();  // basic solution: zero change on the dependent columns
+  solve_least_squares(qr_, rhs_);  // basic solution: zero change on the dependent columns
   h_ += h_prev_;
   h_.array() *= scale_.array();
+  accept_candidate(&out);
+  return out;
+}
+
+bool QLearner::null_space_touches_policy(const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr,
+                                         Eigen::Index rank) {
+  // Null space of R P' is P [−R11⁻¹ R12; I].
+  const auto& R = qr.matrixR();
+  const Eigen::Index nn = nc_ - rank;
+  // One triangular solve per null-space column: the blocked matrix solve would take its
+  // workspace from the heap for large kernels.
+  auto N_top = null_.topLeftCorner(rank, nn);
+  N_top = -R.topRightCorner(rank, nn);
+  for (Eigen::Index c = 0; c < nn; ++c)
+    R.topLeftCorner(rank, rank).triangularView<Eigen::Upper>().solveInPlace(N_top.col(c));
+  const auto& perm = qr.colsPermutation().indices();
+  for (Eigen::Index c = 0; c < nn; ++c) {
+    const double norm = std::sqrt(N_top.col(c).squaredNorm() + 1.0);
+    for (Eigen::Index i = 0; i < nc_; ++i) {
+      const double v = i < rank ? N_top(i, c) : (i - rank == c ? 1.0 : 0.0);
+      if (policy_feature_[static_cast<std::size_t>(perm(i))] && std::abs(v) > 1e-6 * norm)
+        return true;
+    }
+  }
+  return false;
+}
+
+void QLearner::remove_null_space_component(
+    const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr, Eigen::Index rank) {
+  // null_'s top rank x nn block holds −R11⁻¹ R12 from null_space_touches_policy().
+  const Eigen::Index nn = nc_ - rank;
+  const auto& perm = qr.colsPermutation().indices();
+  for (Eigen::Index c = 0; c < nn; ++c) {
+    auto v = null_full_.col(c);
+    for (Eigen::Index i = 0; i < nc_; ++i)
+      v(perm(i)) = i < rank ? null_(i, c) : (i - rank == c ? 1.0 : 0.0);
+    for (Eigen::Index p = 0; p < c; ++p) v -= null_full_.col(p).dot(v) * null_full_.col(p);
+    v.normalize();
+    h_ -= v.dot(h_) * v;
+  }
+}
+
+void QLearner::accept_candidate(UpdateOutcome* out) {
   if (!h_.allFinite()) {
-    out.status = UpdateStatus::kNonFinite;
-    return out;
+    out->status = UpdateStatus::kNonFinite;
+    return;
   }
   unpack(h_.head(nf_), H_candidate_);
   lu_.compute(H_candidate_.bottomRightCorner(ma_, ma_));
   if (!lu_.isInvertible()) {
-    out.status = UpdateStatus::kSingularHuu;
-    return out;
+    out->status = UpdateStatus::kSingularHuu;
+    return;
   }
   llt_.compute(H_candidate_.bottomRightCorner(ma_, ma_));
-  out.H_uu_positive_definite = llt_.info() == Eigen::Success;
+  out->H_uu_positive_definite = llt_.info() == Eigen::Success;
+  if (options_.estimator == Estimator::kAllData && !out->H_uu_positive_definite) {
+    out->status = UpdateStatus::kIndefiniteHuu;
+    return;
+  }
   if (nc_ > nf_) c_ = h_(nf_);
   H_.swap(H_candidate_);
   derive_gain();
-  out.status = UpdateStatus::kAccepted;
+  out->status = UpdateStatus::kAccepted;
+}
+
+// All-data estimator (README, "Learning under measurement noise"). With measured X = x + ν,
+// white ν, the per-sample Bellman equation holds up to an error that is a sum of products of
+// ν_k or ν_{k+1} with signals of time k (and the constants E[νᵀQ1ν], E[ν νᵀ], which the
+// constant feature absorbs). ψ_k built from X_{k−1} and the excitation is independent of
+// ν_k and ν_{k+1}, so E[ψ_k · error] = 0 and Σ ψ (regressor)ᵀ h = Σ ψ target is consistent;
+// least squares (ψ = regressor) is not: the noise in the regressor biases it.
+UpdateOutcome QLearner::observe_all_data(const Eigen::Ref<const Eigen::VectorXd>& X,
+                                         const Eigen::Ref<const Eigen::VectorXd>& u_a,
+                                         double cost,
+                                         const Eigen::Ref<const Eigen::VectorXd>& X_next) {
+  Z_.head(nx_) = X;
+  Z_.tail(ma_) = u_a;
+  features(Z_, phi_);
+  features(X_next, phix_);
+  bool usable = std::isfinite(cost) && Z_.allFinite() && phix_.allFinite();
+  if (options_.instrument == Instrument::kNone) {
+    psi_.head(nf_) = phi_;
+  } else {
+    // A trajectory continues where X is the previous X' (bitwise: the runner hands the same
+    // vector on); after a reset there is no lagged measurement and the sample is left out.
+    usable = usable && chained_ && (X.array() == X_next_prev_.array()).all();
+    if (usable) {
+      // u_a + K X is the excitation (the input the policy did not choose from X); adding
+      // −K X_{k−1} makes W resemble Z without the noise of X_k.
+      W_.head(nx_) = X_prev_;
+      Zn_.head(nx_) = X - X_prev_;
+      W_.tail(ma_) = u_a;
+      W_.tail(ma_).noalias() += K_ * Zn_.head(nx_);
+      features(W_, psi_.head(nf_));
+    }
+  }
+  psi_(nf_) = 1.0;
+  X_prev_ = X;
+  X_next_prev_ = X_next;
+  chained_ = X.allFinite() && X_next.allFinite();
+  if (usable) {
+    reg_.head(nf_) = phi_;
+    reg_(nf_) = 1.0;
+    if (options_.forgetting < 1.0) {
+      A1_ *= options_.forgetting;
+      A2_ *= options_.forgetting;
+      bc_ *= options_.forgetting;
+      psi_sq_ *= options_.forgetting;
+    }
+    A1_.noalias() += psi_ * reg_.transpose();
+    A2_.noalias() += psi_ * phix_.transpose();
+    bc_ += cost * psi_;
+    psi_sq_.array() += psi_.array().square();
+    ++samples_;
+  }
+  const Eigen::Index period =
+      first_update_done_ && options_.update_every > 0 ? options_.update_every : rows_;
+  if (++filled_ < period) return {};
+  filled_ = 0;
+  first_update_done_ = true;
+  return solve_all_data();
+}
+
+void QLearner::target_kernel_features() {
+  // SᵀHS = H_XX − H_Xu K − Kᵀ H_uX + Kᵀ H_uu K, from HS = H S.
+  HS_ = H_.leftCols(nx_);
+  HS_.noalias() -= H_.rightCols(ma_) * K_;
+  SHS_ = HS_.topRows(nx_);
+  SHS_.noalias() -= K_.transpose() * HS_.bottomRows(ma_);
+  Eigen::Index k = 0;
+  for (Eigen::Index i = 0; i < nx_; ++i)
+    for (Eigen::Index j = i; j < nx_; ++j) g_(k++) = SHS_(i, j);
+}
+
+UpdateOutcome QLearner::solve_all_data() {
+  UpdateOutcome out;
+  if (samples_ == 0) {
+    out.status = UpdateStatus::kRankDeficient;
+    return out;
+  }
+  if (!A1_.allFinite() || !A2_.allFinite() || !bc_.allFinite()) {
+    out.status = UpdateStatus::kNonFinite;
+    return out;
+  }
+  for (int sweep = 0; sweep < options_.sweeps; ++sweep) {
+    const bool vi = options_.algorithm == Algorithm::kValueIteration;
+    // VI keeps the matrix A1 across sweeps (only the target changes); PI's depends on K.
+    const bool factorise = sweep == 0 || !vi;
+    if (factorise) {
+      sys_ = A1_;
+      if (!vi) {
+        // φ(Z') = M φ_x(X') for Z' = S X', S = [I; −K]:
+        // M_(ab),(ij) = c_ab (S_ai S_bj + S_aj S_bi) / 2 (i < j), c_ab S_ai S_bi (i = j),
+        // with c_ab = 2 off the diagonal, as in features(). Mpi_ holds Mᵀ.
+        const auto S = [&](Eigen::Index a, Eigen::Index i) {
+          return a < nx_ ? (a == i ? 1.0 : 0.0) : -K_(a - nx_, i);
+        };
+        Eigen::Index ab = 0;
+        for (Eigen::Index a = 0; a < d_; ++a)
+          for (Eigen::Index b = a; b < d_; ++b, ++ab) {
+            const double c = a == b ? 1.0 : 2.0;
+            Eigen::Index ij = 0;
+            for (Eigen::Index i = 0; i < nx_; ++i)
+              for (Eigen::Index j = i; j < nx_; ++j, ++ij)
+                Mpi_(ij, ab) = i == j ? c * S(a, i) * S(b, i)
+                                      : 0.5 * c * (S(a, i) * S(b, j) + S(a, j) * S(b, i));
+          }
+        for (Eigen::Index f = 0; f < nf_; ++f) G_.col(f).noalias() = A2_ * Mpi_.col(f);
+        sys_.leftCols(nf_) -= gamma_ * G_;
+        sys_.col(nf_) *= 1.0 - gamma_;
+      }
+      // Rows by the instrument's scale, columns by the scaled matrix's norms, so the rank
+      // decision and the condition estimate do not depend on the signals' units.
+      for (Eigen::Index i = 0; i < nc_; ++i)
+        row_scale_(i) = psi_sq_(i) > 0.0 ? 1.0 / std::sqrt(psi_sq_(i)) : 1.0;
+      sys_ = row_scale_.asDiagonal() * sys_;
+      for (Eigen::Index j = 0; j < nc_; ++j) {
+        const double s = sys_.col(j).norm();
+        scale_(j) = s > 0.0 ? 1.0 / s : 1.0;
+      }
+      sys_ = sys_ * scale_.asDiagonal();
+      qr_sq_.setThreshold(1e-11);
+      qr_sq_.compute(sys_);
+    }
+    const Eigen::Index rank = qr_sq_.rank();
+    out.rank = rank;
+    if (rank == 0) {
+      out.status = UpdateStatus::kRankDeficient;
+      return out;
+    }
+    const auto& R = qr_sq_.matrixR();
+    out.condition = std::abs(R(0, 0)) / std::abs(R(rank - 1, rank - 1));
+    if (!(out.condition <= options_.max_condition)) {
+      out.status = UpdateStatus::kIllConditioned;
+      return out;
+    }
+    if (rank < nc_ && null_space_touches_policy(qr_sq_, rank)) {
+      out.status = UpdateStatus::kRankDeficient;
+      return out;
+    }
+    if (vi) {
+      // VI target: c + γ (Z'ᵀ H_j Z' + c_j) summed against ψ.
+      target_kernel_features();
+      sys_rhs_ = bc_;
+      sys_rhs_.noalias() += gamma_ * (A2_ * g_);
+      sys_rhs_ += (gamma_ * c_) * A1_.col(nf_);
+    } else {
+      sys_rhs_ = bc_;
+    }
+    sys_rhs_.array() *= row_scale_.array();
+    Eigen::Index k = 0;
+    for (Eigen::Index i = 0; i < d_; ++i)
+      for (Eigen::Index j = i; j < d_; ++j, ++k) h_prev_(k) = H_(i, j) / scale_(k);
+    h_prev_(nf_) = c_ / scale_(nf_);
+    sys_rhs_.noalias() -= sys_ * h_prev_;
+    solve_least_squares(qr_sq_, sys_rhs_);  // zero change on the dependent columns
+    // The change with the least norm instead: the basic solution depends on which column the
+    // pivoting left last, and that choice changes from update to update. Along the reference
+    // invariants (r_1² + r_2²/ω² = a² with the constant) VI would then walk and grow.
+    if (rank < nc_) remove_null_space_component(qr_sq_, rank);
+    h_ += h_prev_;
+    h_.array() *= scale_.array();
+    accept_candidate(&out);
+    if (!out.updated()) return out;
+  }
   return out;
 }
 

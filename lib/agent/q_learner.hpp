@@ -15,12 +15,33 @@
 // that define K = H_uu⁻¹ H_uX), the update keeps the previous value of the unidentifiable
 // entries and determines the rest; otherwise the epoch is rejected as rank-deficient.
 #include <Eigen/Dense>
+#include <cstdint>
 #include <string>
 #include <vector>
 
 namespace scl::agent {
 
 enum class Algorithm { kValueIteration, kPolicyIteration };
+
+/// How the kernel is estimated from data (README, "Learning under measurement noise").
+enum class Estimator {
+  /// The thesis' estimator: each update solves the least squares of the last epoch alone.
+  kEpoch,
+  /// Every update solves on all the stage's transitions so far, from sufficient statistics
+  /// accumulated in O(1) per step (instrumental-variable LSTD-Q; always with the constant
+  /// feature). Consistent under white measurement noise with the lagged instrument.
+  kAllData,
+};
+
+/// The instrument ψ_k of the all-data estimator.
+enum class Instrument {
+  /// ψ_k = [φ(W_k); 1], W_k = [X_{k-1}; u_k + K (X_k − X_{k-1})]: the previous measurement and
+  /// the input with its measured-state feedback replaced by the previous measurement's. Neither
+  /// contains the noise of X_k or X_{k+1}.
+  kLagged,
+  /// ψ_k = the regressor itself: ordinary least squares on all data (biased under noise).
+  kNone,
+};
 
 struct LearnerOptions {
   Algorithm algorithm{Algorithm::kValueIteration};
@@ -31,6 +52,17 @@ struct LearnerOptions {
   /// equation has the constant E[νᵀQ1ν]/(1 − γ), which no quadratic feature can represent; without
   /// c it is forced into H (thesis and authors' code: no constant).
   bool constant_feature{false};
+  Estimator estimator{Estimator::kAllData};
+  /// Least squares by default: on the MSD curricula at σ = 0.0012 its smaller variance beats the
+  /// instrument's consistency (README, "Learning under measurement noise").
+  Instrument instrument{Instrument::kNone};
+  /// All-data estimator: the statistics are multiplied by this per step (1: no forgetting).
+  double forgetting{1.0};
+  /// All-data estimator with VI: value-iteration sweeps per update on the same statistics.
+  int sweeps{1};
+  /// All-data estimator: steps between updates after the first (which comes after one epoch
+  /// length, sample_factor · (d(d+1)/2 + 1) steps); 0: one epoch length.
+  int update_every{0};
 };
 
 enum class UpdateStatus {
@@ -40,6 +72,9 @@ enum class UpdateStatus {
   kIllConditioned,     ///< condition estimate above max_condition
   kNonFinite,          ///< NaN/inf in data or solution
   kSingularHuu,        ///< H_uu not invertible: no policy
+  /// All-data estimator: H_uu not positive definite. The kernel of an LQ problem with R > 0
+  /// has H_uu ≥ R, so the estimate is wrong, and its greedy policy would maximise the cost.
+  kIndefiniteHuu,
 };
 const char* to_string(UpdateStatus s);
 
@@ -81,7 +116,18 @@ class QLearner {
   }
   const Eigen::MatrixXd& H() const { return H_; }
   const Eigen::MatrixXd& K() const { return K_; }
+  /// Steps between kernel updates (for the epoch estimator also the rows of one regression).
   Eigen::Index epoch_length() const { return rows_; }
+  /// The most updates `steps` observations can attempt (to size a record of them).
+  std::int64_t max_updates(std::int64_t steps) const {
+    const std::int64_t first = rows_;
+    if (options_.estimator == Estimator::kEpoch || options_.update_every <= 0 || steps < first)
+      return steps / first;
+    return 1 + (steps - first) / options_.update_every;
+  }
+  /// All-data estimator: transitions in the statistics (the first of each trajectory has no
+  /// lagged instrument and is left out).
+  std::int64_t samples() const { return samples_; }
   /// Sets the kernel (e.g. a transferred one) and derives K. Returns false if H_uu is singular
   /// (then K is zero).
   bool set_kernel(const Eigen::MatrixXd& H);
@@ -89,9 +135,25 @@ class QLearner {
  private:
   bool derive_gain();
   UpdateOutcome solve();
-  /// h_ = the basic least-squares solution of qr_ for rhs_ (overwritten): what
+  UpdateOutcome observe_all_data(const Eigen::Ref<const Eigen::VectorXd>& X,
+                                 const Eigen::Ref<const Eigen::VectorXd>& u_a, double cost,
+                                 const Eigen::Ref<const Eigen::VectorXd>& X_next);
+  UpdateOutcome solve_all_data();
+  /// Rejects (kRankDeficient) a rank-deficient QR whose null space touches a policy feature.
+  bool null_space_touches_policy(const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr,
+                                 Eigen::Index rank);
+  /// Removes from h_ (a change in scaled coordinates) its component in the null space of qr
+  /// (after null_space_touches_policy() for the same qr and rank).
+  void remove_null_space_component(const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr,
+                                   Eigen::Index rank);
+  /// Accepts h_ (unscaled candidate) if finite with invertible H_uu; swaps it in.
+  void accept_candidate(UpdateOutcome* out);
+  /// g = packed SᵀHS over the X features, S = [I; −K]: Z'ᵀHZ' = φ_x(X')ᵀ g.
+  void target_kernel_features();
+  /// h_ = the basic least-squares solution of qr for rhs (overwritten): what
   /// ColPivHouseholderQR::solve computes, in the same order, without its temporary.
-  void solve_least_squares();
+  void solve_least_squares(const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr,
+                           Eigen::Ref<Eigen::VectorXd> rhs);
 
   LearnerOptions options_;
   Eigen::Index nx_, ma_, d_, nf_, nc_, rows_;  // nc_ = nf_ (+1 with the constant feature)
@@ -113,6 +175,17 @@ class QLearner {
   Eigen::LLT<Eigen::MatrixXd> llt_;       ///< of the candidate's H_uu
   Eigen::MatrixXd gain_rhs_;      ///< m_a x nx: the LU solve for K
   std::vector<bool> policy_feature_;  ///< feature involves an agent input
+
+  // All-data estimator: A1 = Σ ψ [φ(Z); 1]ᵀ, A2 = Σ ψ φ_x(X')ᵀ, bc = Σ ψ c, psi_sq = Σ ψ∘ψ.
+  Eigen::Index nfx_{0};
+  std::int64_t samples_{0};
+  Eigen::MatrixXd A1_, A2_, sys_, G_, Mpi_;
+  Eigen::VectorXd bc_, psi_sq_, psi_, reg_, phix_, W_, X_prev_, X_next_prev_, g_, row_scale_,
+      sys_rhs_;
+  Eigen::MatrixXd SHS_, HS_, null_full_;
+  bool chained_{false};
+  bool first_update_done_{false};  ///< X_next_prev_ holds the previous transition's X'
+  Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr_sq_;
 };
 
 }  // namespace scl::agent

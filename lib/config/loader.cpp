@@ -213,7 +213,8 @@ signal::ReferenceParams read_reference(const Field& f, Signals* sig) {
 
 void read_agent(const Field& f, StageSpec* s, Signals* sig) {
   const MapField m(f, {"inputs", "algorithm", "discount", "sample_factor", "max_condition",
-                       "learning", "initial_kernel", "constant_feature"});
+                       "learning", "initial_kernel", "constant_feature", "estimator",
+                       "instrument", "forgetting", "sweeps", "update_every"});
   sig->agent_inputs = sig->inputs;
   if (auto in = m.get("inputs")) {
     sig->agent_inputs = read_names(*in);
@@ -241,6 +242,20 @@ void read_agent(const Field& f, StageSpec* s, Signals* sig) {
   if (auto v = m.get("max_condition")) s->learner.max_condition = at_least_one(*v);
   if (auto v = m.get("constant_feature")) s->learner.constant_feature = read_bool(*v);
   if (auto v = m.get("learning")) s->learner.learning = read_bool(*v);
+  if (auto v = m.get("estimator"))
+    s->learner.estimator = read_choice(*v, {"all_data", "epoch"}) == 0 ? agent::Estimator::kAllData
+                                                                      : agent::Estimator::kEpoch;
+  if (auto v = m.get("instrument"))
+    s->learner.instrument = read_choice(*v, {"lagged", "none"}) == 0 ? agent::Instrument::kLagged
+                                                                     : agent::Instrument::kNone;
+  if (auto v = m.get("forgetting")) {
+    s->learner.forgetting = read_number(*v, Sign::kPositive);
+    if (!(s->learner.forgetting <= 1.0))
+      v->fail("expected a factor in (0, 1], got " + format_number(s->learner.forgetting));
+  }
+  if (auto v = m.get("sweeps")) s->learner.sweeps = static_cast<int>(read_integer(*v, 1, 1000));
+  if (auto v = m.get("update_every"))
+    s->learner.update_every = static_cast<int>(read_integer(*v, 0, 1000000000));
   if (auto v = m.get("initial_kernel"))
     s->initial_kernel = read_choice(*v, {"identity", "zero"}) == 0
                             ? experiment::NewEntries::kIdentity

@@ -178,6 +178,11 @@ void write_stage(Block b, const experiment::StageSpec& s) {
       .add("sample_factor", num(s.learner.sample_factor))
       .add("max_condition", num(s.learner.max_condition))
       .add("constant_feature", yes_no(s.learner.constant_feature))
+      .add("estimator", s.learner.estimator == agent::Estimator::kAllData ? "all_data" : "epoch")
+      .add("instrument", s.learner.instrument == agent::Instrument::kLagged ? "lagged" : "none")
+      .add("forgetting", num(s.learner.forgetting))
+      .add("sweeps", std::to_string(s.learner.sweeps))
+      .add("update_every", std::to_string(s.learner.update_every))
       .add("learning", yes_no(s.learner.learning))
       .add("initial_kernel", kernel(s.initial_kernel));
 

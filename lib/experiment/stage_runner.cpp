@@ -362,7 +362,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
   // observations, one per step), sized now: recording an update copies into it and does not
   // allocate. Trimmed to the attempted updates after the loop.
   const std::size_t update_capacity =
-      learning ? static_cast<std::size_t>(total / learner.epoch_length()) : 0;
+      learning ? static_cast<std::size_t>(learner.max_updates(total)) : 0;
   {
     KernelUpdate sized;
     sized.H.resize(nx + ma, nx + ma);

@@ -1,7 +1,9 @@
 #include "agent/q_learner.hpp"
 
 #include <catch2/catch.hpp>
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "common/rng.hpp"
 
@@ -68,6 +70,7 @@ TEST_CASE("one noise-free VI epoch equals the model-based VI step", "[agent]") {
 
   for (const auto alg : {Algorithm::kValueIteration, Algorithm::kPolicyIteration}) {
     LearnerOptions opt;
+    opt.estimator = Estimator::kEpoch;
     opt.algorithm = alg;
     opt.sample_factor = 3;
     QLearner learner(opt, nx, m, gamma, H0);
@@ -118,7 +121,9 @@ TEST_CASE("an epoch without excitation is rejected and the kernel kept", "[agent
   const Eigen::MatrixXd B = random_matrix(rng, nx, m);
   const Eigen::MatrixXd H0 = Eigen::MatrixXd::Identity(nx + m, nx + m) * 2.0 +
                              Eigen::MatrixXd::Constant(nx + m, nx + m, 0.1);
-  QLearner learner(LearnerOptions{}, nx, m, 0.8, H0);
+  LearnerOptions opt;
+  opt.estimator = Estimator::kEpoch;
+  QLearner learner(opt, nx, m, 0.8, H0);
   Eigen::VectorXd X = random_matrix(rng, nx, 1);
   UpdateOutcome out;
   Eigen::VectorXd u(m);
@@ -137,7 +142,9 @@ TEST_CASE("an epoch without excitation is rejected and the kernel kept", "[agent
 TEST_CASE("non-finite data are rejected, not propagated", "[agent]") {
   const Eigen::Index nx = 2, m = 1;
   const Eigen::MatrixXd H0 = Eigen::MatrixXd::Identity(3, 3);
-  QLearner learner(LearnerOptions{}, nx, m, 0.8, H0);
+  LearnerOptions opt;
+  opt.estimator = Estimator::kEpoch;
+  QLearner learner(opt, nx, m, 0.8, H0);
   Rng rng(9);
   UpdateOutcome out;
   for (Eigen::Index k = 0; k < learner.epoch_length(); ++k) {
@@ -161,6 +168,7 @@ TEST_CASE("the constant feature absorbs a constant cost offset exactly", "[agent
   const Eigen::MatrixXd H0 = random_spd(rng, nx + m);
   for (bool constant : {true, false}) {
     LearnerOptions opt;
+    opt.estimator = Estimator::kEpoch;
     opt.sample_factor = 3;
     opt.constant_feature = constant;
     QLearner learner(opt, nx, m, gamma, H0);
@@ -180,4 +188,150 @@ TEST_CASE("the constant feature absorbs a constant cost offset exactly", "[agent
     if (constant) CHECK(err < kEpochTol);
     else CHECK(err > 1e-6);  // the offset is forced into H
   }
+}
+
+namespace {
+// Model-based H of one VI step from H0 (vi) or of policy evaluation of K0 (pi).
+Eigen::MatrixXd model_step(Algorithm alg, const Eigen::MatrixXd& T, const Eigen::MatrixXd& B,
+                           const Eigen::MatrixXd& Q1, const Eigen::MatrixXd& R,
+                           const Eigen::MatrixXd& K0, const Eigen::MatrixXd& H0, double gamma) {
+  const Eigen::Index nx = T.rows(), m = B.cols(), d = nx + m;
+  Eigen::MatrixXd Phi = Eigen::MatrixXd::Zero(d, d);
+  Phi.topLeftCorner(nx, nx) = Q1;
+  Phi.bottomRightCorner(m, m) = R;
+  const Eigen::MatrixXd M = closed_loop_map(T, B, K0);
+  if (alg == Algorithm::kValueIteration) return Phi + gamma * M.transpose() * H0 * M;
+  Eigen::MatrixXd H = Phi;  // fixed point of H = Phi + γ MᵀHM (ρ(M)²γ < 1 here)
+  for (int i = 0; i < 2000; ++i) H = Phi + gamma * M.transpose() * H * M;
+  return H;
+}
+
+// A kernel whose gain K = H_uu⁻¹ H_uX is small, so the closed loop of a contracting T is stable.
+Eigen::MatrixXd small_gain_kernel(Rng& rng, Eigen::Index nx, Eigen::Index m) {
+  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(nx + m, nx + m);
+  H.topLeftCorner(nx, nx) = random_spd(rng, nx);
+  H.bottomRightCorner(m, m) = random_spd(rng, m);
+  H.bottomLeftCorner(m, nx) = random_matrix(rng, m, nx, 0.1);
+  H.topRightCorner(nx, m) = H.bottomLeftCorner(m, nx).transpose();
+  return H;
+}
+
+// A chained trajectory of x+ = T x + B u, u = −K0 y + e, measured y = x + ν; feeds the learner
+// until its first update and returns the outcome.
+UpdateOutcome feed_trajectory(QLearner& learner, Rng& rng, const Eigen::MatrixXd& T,
+                              const Eigen::MatrixXd& B, const Eigen::MatrixXd& Q1,
+                              const Eigen::MatrixXd& R, double noise, std::int64_t steps) {
+  const Eigen::Index nx = T.rows(), m = B.cols();
+  Eigen::VectorXd x = random_matrix(rng, nx, 1);
+  Eigen::VectorXd y = x + noise * random_matrix(rng, nx, 1);
+  Eigen::VectorXd u(m);
+  UpdateOutcome last;
+  for (std::int64_t k = 0; k < steps; ++k) {
+    learner.act(y, u);
+    u += random_matrix(rng, m, 1);
+    const double c = y.dot(Q1 * y) + u.dot(R * u);
+    x = T * x + B * u;
+    const Eigen::VectorXd y_next = x + noise * random_matrix(rng, nx, 1);
+    const UpdateOutcome out = learner.observe(y, u, c, y_next);
+    if (out.attempted()) last = out;
+    y = y_next;
+  }
+  return last;
+}
+}  // namespace
+
+TEST_CASE("all-data estimator, noise-free: each update is the exact VI step / policy evaluation",
+          "[agent]") {
+  Rng rng(31);
+  const Eigen::Index nx = 4, m = 2;
+  const double gamma = 0.8;
+  const Eigen::MatrixXd T = random_matrix(rng, nx, nx, 0.3);
+  const Eigen::MatrixXd B = random_matrix(rng, nx, m);
+  const Eigen::MatrixXd Q1 = random_spd(rng, nx);
+  const Eigen::MatrixXd R = random_spd(rng, m);
+  const Eigen::MatrixXd H0 = small_gain_kernel(rng, nx, m);
+  for (const auto alg : {Algorithm::kValueIteration, Algorithm::kPolicyIteration})
+    for (const auto ins : {Instrument::kLagged, Instrument::kNone}) {
+      LearnerOptions opt;
+      opt.algorithm = alg;
+      opt.instrument = ins;
+      opt.sample_factor = 3;
+      QLearner learner(opt, nx, m, gamma, H0);
+      const Eigen::MatrixXd K0 = learner.K();
+      const UpdateOutcome out =
+          feed_trajectory(learner, rng, T, B, Q1, R, 0.0, learner.epoch_length());
+      INFO("algorithm " << static_cast<int>(alg) << " instrument " << static_cast<int>(ins) << " status " << to_string(out.status) << " cond " << out.condition << " rank " << out.rank);
+      REQUIRE(out.updated());
+      CHECK(learner.samples() == learner.epoch_length() - (ins == Instrument::kLagged ? 1 : 0));
+      const Eigen::MatrixXd expected = model_step(alg, T, B, Q1, R, K0, H0, gamma);
+      CHECK((learner.H() - expected).norm() / expected.norm() < kEpochTol);
+      const Eigen::MatrixXd K1 =
+          expected.bottomRightCorner(m, m).ldlt().solve(expected.bottomLeftCorner(m, nx));
+      CHECK((learner.K() - K1).norm() / K1.norm() < kEpochTol);
+    }
+}
+
+TEST_CASE("all-data estimator under measurement noise: the lagged instrument is consistent, "
+          "least squares is biased", "[agent]") {
+  // Policy evaluation of K0 (one PI update) from 100 000 transitions with measurement noise of
+  // 20 % of the state's scale, against the true Q-function of K0, on 7 generated plants: the
+  // instrumental estimate's gain is close, least squares on the same data is biased away
+  // (errors in variables). Median over the plants.
+  const Eigen::Index nx = 3, m = 1;
+  const double gamma = 0.9, sigma = 0.2;
+  std::vector<double> err_iv, err_ls;
+  for (std::uint64_t plant = 0; plant < 7; ++plant) {
+    Rng plant_rng(100 + plant);
+    // Spectral radius 0.7 and a gain K0 of 0.1 scale: the trajectory stays bounded.
+    Eigen::MatrixXd T = random_matrix(plant_rng, nx, nx);
+    T *= 0.7 / T.eigenvalues().cwiseAbs().maxCoeff();
+    const Eigen::MatrixXd B = random_matrix(plant_rng, nx, m);
+    const Eigen::MatrixXd Q1 = Eigen::MatrixXd::Identity(nx, nx);
+    const Eigen::MatrixXd R = Eigen::MatrixXd::Identity(m, m);
+    const Eigen::MatrixXd H0 = small_gain_kernel(plant_rng, nx, m);
+    for (const auto ins : {Instrument::kLagged, Instrument::kNone}) {
+      LearnerOptions opt;
+      opt.algorithm = Algorithm::kPolicyIteration;
+      opt.instrument = ins;
+      opt.sample_factor = 10000;  // one update after 100 000 steps
+      QLearner learner(opt, nx, m, gamma, H0);
+      const Eigen::MatrixXd K0 = learner.K();
+      Rng rng(200 + plant);
+      const UpdateOutcome out =
+          feed_trajectory(learner, rng, T, B, Q1, R, sigma, learner.epoch_length());
+      INFO("plant " << plant << ": " << to_string(out.status));
+      REQUIRE(out.updated());
+      const Eigen::MatrixXd expected =
+          model_step(Algorithm::kPolicyIteration, T, B, Q1, R, K0, H0, gamma);
+      const Eigen::MatrixXd K1 =
+          expected.bottomRightCorner(m, m).ldlt().solve(expected.bottomLeftCorner(m, nx));
+      (ins == Instrument::kLagged ? err_iv : err_ls).push_back((learner.K() - K1).norm() /
+                                                               K1.norm());
+    }
+  }
+  std::sort(err_iv.begin(), err_iv.end());
+  std::sort(err_ls.begin(), err_ls.end());
+  INFO("median gain error: instrumental " << err_iv[3] << ", least squares " << err_ls[3]);
+  CHECK(err_iv[3] < 0.05);
+  CHECK(err_ls[3] > 2 * err_iv[3]);
+}
+
+TEST_CASE("all-data estimator: a reset trajectory and non-finite samples are left out",
+          "[agent]") {
+  const Eigen::Index nx = 2, m = 1;
+  LearnerOptions opt;
+  opt.sample_factor = 2;
+  QLearner learner(opt, nx, m, 0.8, Eigen::MatrixXd::Identity(3, 3));
+  Rng rng(9);
+  Eigen::VectorXd X = random_matrix(rng, nx, 1);
+  for (int k = 0; k < 5; ++k) {
+    Eigen::VectorXd Xn = random_matrix(rng, nx, 1);
+    if (k == 2) Xn(0) = std::nan("");
+    learner.observe(X, random_matrix(rng, m, 1), 1.0, Xn);
+    X = Xn;
+  }
+  // Steps 1 (chained), 2 (X' NaN: left out), 3 (X NaN), 4 (no finite predecessor): one sample.
+  CHECK(learner.samples() == 1);
+  learner.observe(random_matrix(rng, nx, 1), random_matrix(rng, m, 1), 1.0, X);  // a reset
+  CHECK(learner.samples() == 1);
 }

@@ -124,17 +124,35 @@ TEST_CASE("Q-learner: act and observe, per step and per epoch update", "[no_mall
     scl::agent::Algorithm algorithm;
     bool constant;
     double excitation;
+    scl::agent::Estimator estimator{scl::agent::Estimator::kEpoch};
+    scl::agent::Instrument instrument{scl::agent::Instrument::kNone};
+    int sweeps{1};
+    int update_every{0};
   };
-  const Case cases[] = {{scl::agent::Algorithm::kValueIteration, false, 1.0},
-                        {scl::agent::Algorithm::kPolicyIteration, false, 1.0},
-                        {scl::agent::Algorithm::kValueIteration, true, 1.0},
-                        {scl::agent::Algorithm::kPolicyIteration, true, 1.0},
-                        {scl::agent::Algorithm::kValueIteration, false, 0.0}};  // no PE: rejected
+  using scl::agent::Algorithm;
+  using scl::agent::Estimator;
+  using scl::agent::Instrument;
+  const Case cases[] = {
+      {Algorithm::kValueIteration, false, 1.0},
+      {Algorithm::kPolicyIteration, false, 1.0},
+      {Algorithm::kValueIteration, true, 1.0},
+      {Algorithm::kPolicyIteration, true, 1.0},
+      {Algorithm::kValueIteration, false, 0.0},  // no PE: rejected
+      // The all-data estimator (always with the constant feature), both instruments, several
+      // sweeps per update and updates more often than once per epoch length.
+      {Algorithm::kValueIteration, true, 1.0, Estimator::kAllData, Instrument::kLagged, 3, 0},
+      {Algorithm::kPolicyIteration, true, 1.0, Estimator::kAllData, Instrument::kLagged, 2, 0},
+      {Algorithm::kValueIteration, true, 1.0, Estimator::kAllData, Instrument::kNone, 1, 20},
+      {Algorithm::kPolicyIteration, true, 1.0, Estimator::kAllData, Instrument::kNone, 1, 20}};
   for (const Case& c : cases) {
     scl::agent::LearnerOptions o;
     o.algorithm = c.algorithm;
     o.constant_feature = c.constant;
     o.sample_factor = 1.5;
+    o.estimator = c.estimator;
+    o.instrument = c.instrument;
+    o.sweeps = c.sweeps;
+    o.update_every = c.update_every;
     scl::agent::QLearner learner(o, nx, ma, 0.8, MatrixXd::Identity(nx + ma, nx + ma));
     VectorXd X = VectorXd::Zero(nx), X_next(nx), u(ma), QX(nx), Ru(ma);
     X.head(n) = normal_matrix(rng, n, 1, 1.0);
@@ -171,10 +189,12 @@ TEST_CASE("Q-learner: act and observe, per step and per epoch update", "[no_mall
       news = guard.news();
     }
     INFO("algorithm " << static_cast<int>(c.algorithm) << ", constant " << c.constant
-                      << ", excitation " << c.excitation);
+                      << ", excitation " << c.excitation << ", estimator "
+                      << static_cast<int>(c.estimator) << ", instrument "
+                      << static_cast<int>(c.instrument));
     CHECK(eigen == 0);
     CHECK(news == 0);
-    CHECK(attempted == epochs);
+    CHECK(attempted == learner.max_updates(noise.cols()));
     if (c.excitation > 0) {
       CHECK(accepted >= 1);
       CHECK(partial_rank >= 1);  // the rank-deficient branch ran under the guard
