@@ -321,6 +321,7 @@ TEST_CASE("all-data estimator: a reset trajectory and non-finite samples are lef
   const Eigen::Index nx = 2, m = 1;
   LearnerOptions opt;
   opt.sample_factor = 2;
+  opt.instrument = Instrument::kLagged;
   QLearner learner(opt, nx, m, 0.8, Eigen::MatrixXd::Identity(3, 3));
   Rng rng(9);
   Eigen::VectorXd X = random_matrix(rng, nx, 1);
