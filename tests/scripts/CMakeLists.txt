@@ -10,3 +10,15 @@ set_tests_properties(plots PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
 # started. `ctest -LE slurm` (or scripts/test --no-slurm) leaves it out.
 add_test(NAME slurm COMMAND ${PROJECT_SOURCE_DIR}/scripts/slurm-test --scl $<TARGET_FILE:scl>)
 set_tests_properties(slurm PROPERTIES SKIP_RETURN_CODE 77 RUN_SERIAL TRUE TIMEOUT 1200 LABELS slurm)
+
+# Bitwise reproducibility (scripts/result-digest): every config under configs/ with seeds 1-3,
+# every dataset and attribute of the result files (wall_seconds and scl_version aside) against
+# the digests in tests/data/result-digests.txt. About 15 s on 2 cores. Regenerate the reference
+# after a change that alters results on purpose: scripts/result-digest --out
+# tests/data/result-digests.txt. Not in the sanitizer build, whose -O1 Debug binary takes
+# several minutes for the 27 runs; the reference is of the Release build's results.
+if(NOT SCL_SANITIZE)
+  add_test(NAME result_digest COMMAND ${PROJECT_SOURCE_DIR}/scripts/result-digest
+           --scl $<TARGET_FILE:scl> --check --jobs 2)
+  set_tests_properties(result_digest PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+endif()
