@@ -8,6 +8,8 @@
 
 namespace scl::safety {
 
+class SafeSet;
+
 enum class Mode : std::int8_t { kInactive = -1, kApprove = 0, kSuggest = 1, kBackup = 2, kLastResort = 3 };
 
 enum class BackupSource : std::int8_t {
@@ -47,6 +49,13 @@ class SafetyFilter {
   /// The identified interval model of the augmented dynamics; before the first call the filter
   /// is inactive.
   virtual void set_model(const interval::IntervalModel& model) = 0;
+  /// A model-based backup candidate, m x (n+p) in plant input order (the certainty-equivalent
+  /// gain of the identified model, SHERPA's model_backup), until clear_model_gain(). A filter
+  /// without such a candidate ignores it.
+  virtual void set_model_gain(const Eigen::Ref<const Eigen::MatrixXd>& /*K*/) {}
+  virtual void clear_model_gain() {}
+  /// The safe set over the restricted states, for the record; nullptr if the filter keeps none.
+  virtual const SafeSet* sss() const { return nullptr; }
 };
 
 /// The trivial filter: approves everything, never active (ablations and tests).

@@ -73,8 +73,9 @@ class Sherpa final : public SafetyFilter {
   void set_model(const interval::IntervalModel& model) override;
   /// The model-based candidate (m x (n+p), full plant gain; only the agent rows are used).
   /// Copies into preallocated storage.
-  void set_model_gain(const Eigen::Ref<const Eigen::MatrixXd>& K);
-  void clear_model_gain() { have_model_gain_ = false; }
+  void set_model_gain(const Eigen::Ref<const Eigen::MatrixXd>& K) override;
+  void clear_model_gain() override { have_model_gain_ = false; }
+  const SafeSet* sss() const override { return &sss_; }
   bool has_model_gain() const { return have_model_gain_; }
   const SafeSet& safe_set() const { return sss_; }
   const VisitedIndex& visited() const { return visited_; }
