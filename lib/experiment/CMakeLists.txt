@@ -1,3 +1,4 @@
-add_library(scl_experiment stage_runner.cpp run.cpp)
+add_library(scl_experiment environment.cpp learning_agent.cpp safety_setup.cpp model_handoff.cpp
+            recorder.cpp stage_runner.cpp run.cpp)
 add_library(scl::experiment ALIAS scl_experiment)
 target_link_libraries(scl_experiment PUBLIC scl::agent scl::plant scl::signal scl::linalg scl::curriculum scl::safety scl::sysid spdlog::spdlog fmt::fmt)

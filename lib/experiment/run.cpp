@@ -27,13 +27,7 @@ RunRecord run(const RunSpec& spec, const std::string& scl_version, const RunOpti
     }
     ctx.model_solve = options.model_solve;
     StageRecord rec = run_stage(spec.stages[i], ctx);
-    carry.H = rec.final_H;
-    carry.kernel_names = rec.kernel_names;
-    carry.supervisor_K = rec.supervisor_K;
-    carry.supervisor_input_names = rec.supervisor_input_names;
-    carry.X_names = rec.state_names;
-    carry.X_names.insert(carry.X_names.end(), rec.reference_names.begin(), rec.reference_names.end());
-    carry.plant = &spec.stages[i].plant;
+    carry = carry_from(rec, spec.stages[i].plant);
     const bool interrupted = options.stop != nullptr && options.stop->load();
     if (options.on_stage) options.on_stage(static_cast<int>(i), rec);
     out.stages.push_back(std::move(rec));

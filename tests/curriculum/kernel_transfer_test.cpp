@@ -96,13 +96,13 @@ TEST_CASE("supervisor seeding starts a new agent input with the supervisor's row
   prev.supervisor_K << 3.0, -1.0, 0.0;
   experiment::TransferSpec spec;
   spec.new_inputs_from_supervisor = true;
-  experiment::StageRecord rec;
   const std::vector<std::string> names = {"x", "y", "ref", "u1", "u2"};
-  const Eigen::MatrixXd H = experiment::transferred_kernel(spec, prev, names, {"u1", "u2"}, &rec);
+  const experiment::KernelTransfer tr = experiment::transferred_kernel(spec, prev, names, {"u1", "u2"});
+  const Eigen::MatrixXd& H = tr.H;
   const Eigen::MatrixXd K = gain(H, 2);
   CHECK((K.row(1) - prev.supervisor_K.row(0)).norm() < 1e-12);   // u2 starts as the supervisor
   CHECK((K.row(0) - gain(prev.H, 1)).norm() < 1e-12);            // u1 keeps its gain
-  CHECK(rec.transfer_source.back() == -2);
+  CHECK(tr.source_index.back() == -2);
   CHECK(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(H).eigenvalues().minCoeff() > 0.0);
 }
 
@@ -117,9 +117,9 @@ TEST_CASE("rotor-speed mapping gives K_Omega = xi^-1 K exactly", "[curriculum]")
   prev.plant = &plant_spec;
   experiment::TransferSpec spec;
   spec.map_rotor_speeds = true;
-  experiment::StageRecord rec;
   const std::vector<std::string> names = {"phi", "p", "Omega1", "Omega2", "Omega3", "Omega4"};
-  const Eigen::MatrixXd H = experiment::transferred_kernel(spec, prev, names, {"Omega1", "Omega2", "Omega3", "Omega4"}, &rec);
+  const Eigen::MatrixXd H =
+      experiment::transferred_kernel(spec, prev, names, {"Omega1", "Omega2", "Omega3", "Omega4"}).H;
   const Eigen::MatrixXd K = gain(prev.H, 4);
   const Eigen::MatrixXd K_omega = gain(H, 4);
   const Eigen::MatrixXd expected = plant::rotor_mapping(qp).inverse() * K;

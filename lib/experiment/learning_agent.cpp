@@ -1,0 +1,198 @@
+#include "experiment/learning_agent.hpp"
+
+#include <fmt/format.h>
+
+#include <limits>
+#include <stdexcept>
+
+#include "common/rng.hpp"
+#include "curriculum/kernel_transfer.hpp"
+#include "plant/quadrotor.hpp"
+
+namespace scl::experiment {
+
+namespace {
+
+template <class... Ts>
+struct Overloaded : Ts... {
+  using Ts::operator()...;
+};
+template <class... Ts>
+Overloaded(Ts...) -> Overloaded<Ts...>;
+
+// The previous kernel with its force/torque inputs replaced by rotor speeds (README: H_Ω =
+// diag(I, ξ)ᵀ H diag(I, ξ), so K_Ω = ξ⁻¹ K).
+void map_to_rotor_speeds(const Carry& previous, Eigen::MatrixXd* H_prev,
+                         std::vector<std::string>* prev_names) {
+  const auto* quad = previous.plant ? std::get_if<QuadrotorSpec>(previous.plant) : nullptr;
+  if (quad == nullptr || quad->rotor_inputs)
+    throw std::invalid_argument("transfer.map_rotor_speeds needs a force/torque quadrotor stage before it");
+  const Eigen::Matrix4d xi = plant::rotor_mapping(quad->params);
+  const char* forces[4] = {"f_t", "tau_x", "tau_y", "tau_z"};
+  const auto d = static_cast<Eigen::Index>(prev_names->size());
+  Eigen::MatrixXd S = Eigen::MatrixXd::Identity(d, d);  // [X; u] = S [X; Ω]
+  std::vector<int> cols;
+  for (const char* f : forces) cols.push_back(plant::index_of(*prev_names, f));
+  for (int c : cols)
+    if (c < 0) throw std::invalid_argument("transfer.map_rotor_speeds: the previous agent must drive f_t, tau_x, tau_y, tau_z");
+  for (int a = 0; a < 4; ++a)
+    for (int b = 0; b < 4; ++b) S(cols[static_cast<std::size_t>(a)], cols[static_cast<std::size_t>(b)]) = xi(a, b);
+  *H_prev = S.transpose() * *H_prev * S;
+  for (int a = 0; a < 4; ++a) (*prev_names)[static_cast<std::size_t>(cols[static_cast<std::size_t>(a)])] = "Omega" + std::to_string(a + 1);
+}
+
+// A new agent input j that the supervisor drove starts as the Q-function of the supervisor's
+// row: q(X, u) = q_prev(X) + (u_j + k_s X)ᵀ h (u_j + k_s X) with h = H_jj, i.e. H_{u_j,X} = h k_s
+// and H_XX += h k_sᵀ k_s. Then K starts with the supervisor's row and H stays positive
+// semidefinite if the carried kernel was. Returns the number of inputs seeded.
+int seed_from_supervisor(const Carry& previous, const std::vector<std::string>& kernel_names,
+                         const std::vector<std::string>& agent_input_names, KernelTransfer* tr) {
+  Eigen::MatrixXd& H = tr->H;
+  int seeded = 0;
+  for (std::size_t z = 0; z < kernel_names.size(); ++z) {
+    if (tr->source_index[z] >= 0) continue;
+    const int sup_row = plant::index_of(previous.supervisor_input_names, kernel_names[z]);
+    const bool agent_input = plant::index_of(agent_input_names, kernel_names[z]) >= 0;
+    if (sup_row < 0 || !agent_input) continue;
+    const auto zi = static_cast<Eigen::Index>(z);
+    Eigen::VectorXd k = Eigen::VectorXd::Zero(H.rows());  // k_s on this stage's X columns
+    for (std::size_t c = 0; c < previous.X_names.size(); ++c) {
+      const int col = plant::index_of(kernel_names, previous.X_names[c]);
+      if (col >= 0) k(col) = previous.supervisor_K(sup_row, static_cast<Eigen::Index>(c));
+    }
+    const double h = H(zi, zi);
+    H += h * k * k.transpose();
+    H.row(zi) += h * k.transpose();
+    H.col(zi) += h * k;
+    H(zi, zi) = h;  // k(zi) = 0, so the two lines above only touched the off-diagonal
+    tr->source_index[z] = -2;
+    ++seeded;
+  }
+  return seeded;
+}
+
+std::vector<std::string> agent_input_names(const agent::LqtTask& task, const plant::LtiModel& model) {
+  std::vector<std::string> names;
+  for (int i : task.agent_inputs) names.push_back(model.input_names[static_cast<std::size_t>(i)]);
+  return names;
+}
+
+// H0 = I or 0, or the previous stage's kernel carried by signal name.
+Eigen::MatrixXd initial_kernel(const StageSpec& spec, const agent::LqtTask& task,
+                               const plant::LtiModel& model, const Carry* previous,
+                               KernelTransfer* transfer, bool* transferred) {
+  if (previous != nullptr && spec.transfer.enabled) {
+    *transfer = transferred_kernel(spec.transfer, *previous, task.Z_names(),
+                                   agent_input_names(task, model));
+    *transferred = true;
+    return transfer->H;
+  }
+  const Eigen::Index d = task.n + task.p + task.m_a();
+  Eigen::MatrixXd H0 = Eigen::MatrixXd::Zero(d, d);
+  if (spec.initial_kernel == NewEntries::kIdentity) H0.setIdentity();
+  return H0;
+}
+
+}  // namespace
+
+KernelTransfer transferred_kernel(const TransferSpec& spec, const Carry& previous,
+                                  const std::vector<std::string>& kernel_names,
+                                  const std::vector<std::string>& agent_input_names) {
+  Eigen::MatrixXd H_prev = previous.H;
+  std::vector<std::string> prev_names = previous.kernel_names;
+  std::string note;
+  if (spec.map_rotor_speeds) {
+    map_to_rotor_speeds(previous, &H_prev, &prev_names);
+    note += "kernel mapped to rotor speeds (H_Omega = S'HS, K_Omega = xi^-1 K); ";
+  }
+  auto tr = curriculum::transfer_kernel(H_prev, prev_names, kernel_names,
+                                        spec.new_entries == NewEntries::kIdentity);
+  KernelTransfer out{tr.H, tr.source_index, ""};
+  const int seeded = spec.new_inputs_from_supervisor
+                         ? seed_from_supervisor(previous, kernel_names, agent_input_names, &out)
+                         : 0;
+  note += fmt::format("kernel transfer copied {} entries ({} signals carried, {} new, {} dropped)",
+                      tr.copied_entries, tr.carried.size(), tr.added.size(), tr.dropped.size());
+  if (seeded > 0) note += fmt::format("; {} new agent inputs start from the supervisor's gain", seeded);
+  out.note = note;
+  return out;
+}
+
+Eigen::MatrixXd supervisor_gain(const SupervisorSpec& spec, const agent::LqtTask& task,
+                                std::string* note) {
+  const auto ms = static_cast<Eigen::Index>(task.supervisor_inputs.size());
+  Eigen::MatrixXd Ks = Eigen::MatrixXd::Zero(ms, task.n + task.p);
+  if (ms == 0) return Ks;
+  std::visit(Overloaded{
+                 [&](const NoSupervisor&) {},
+                 [&](const LqrSupervisor& s) {
+                   const Eigen::MatrixXd Q = signal::broadcast(s.Q, task.n, "supervisor.Q").asDiagonal();
+                   const Eigen::MatrixXd R = signal::broadcast(s.R, task.m, "supervisor.R").asDiagonal();
+                   const auto res = agent::supervisor_lqr(task, Q, R, &Ks);
+                   if (!res.ok()) *note += "supervisor LQR failed: " + res.message + "; ";
+                 },
+                 [&](const GainSupervisor& s) {
+                   if (s.K.rows() != ms || s.K.cols() != task.n + task.p)
+                     throw std::invalid_argument("supervisor gains have the wrong shape");
+                   Ks = s.K;
+                 },
+             },
+             spec);
+  return Ks;
+}
+
+double gain_error(const Eigen::MatrixXd& K, const Eigen::MatrixXd& K_star) {
+  if (K_star.size() == 0 || K.rows() != K_star.rows() || K.cols() != K_star.cols())
+    return std::numeric_limits<double>::infinity();
+  const double ref = K_star.norm();
+  return ref > 0.0 ? (K - K_star).norm() / ref : (K - K_star).norm();
+}
+
+LearningAgent::LearningAgent(const StageSpec& spec, const Environment& env, const Carry* previous,
+                             std::uint64_t seed, int stage_index)
+    : task_(agent::make_lqt_task(env.model(), env.reference(), spec.task)),
+      supervisor_K_(supervisor_gain(spec.supervisor, task_, &note_)),
+      optimum_(agent::lqt_optimum(task_, supervisor_K_)),
+      initial_H_(initial_kernel(spec, task_, env.model(), previous, &transfer_, &transferred_)),
+      learner_(spec.learner, task_.n + task_.p, task_.m_a(), task_.gamma, initial_H_),
+      learning_(spec.learner.learning),
+      excitation_(signal::make_excitation(
+          learning_ ? spec.excitation : signal::ExcitationParams{signal::NoExcitation{}}, task_.m,
+          spec.dt, stream_seed(seed, stage_index, Stream::kExcitation))),
+      K_full_(agent::full_gain(task_, learner_.K(), supervisor_K_)),
+      e_(task_.m),
+      Ky_(task_.m_a()),
+      u_a_(task_.m_a()),
+      Q1y_(task_.n + task_.p),
+      Ru_a_(task_.m_a()) {
+  if (!optimum_.ok()) note_ += "no optimum for the true model: " + optimum_.dare.message + "; ";
+}
+
+void LearningAgent::act(const Eigen::Ref<const Eigen::VectorXd>& y, Eigen::Ref<Eigen::VectorXd> u) {
+  excitation_->sample(e_);
+  learner_.act(y, Ky_);
+  const auto& agent_in = task_.agent_inputs;
+  const auto& sup_in = task_.supervisor_inputs;
+  for (Eigen::Index i = 0; i < Ky_.size(); ++i) u(agent_in[static_cast<std::size_t>(i)]) = Ky_(i);
+  for (std::size_t i = 0; i < sup_in.size(); ++i)
+    u(sup_in[i]) = -supervisor_K_.row(static_cast<Eigen::Index>(i)).dot(y);
+  u += e_;
+}
+
+double LearningAgent::cost(const Eigen::Ref<const Eigen::VectorXd>& y,
+                           const Eigen::Ref<const Eigen::VectorXd>& u) {
+  const auto& agent_in = task_.agent_inputs;
+  for (Eigen::Index i = 0; i < u_a_.size(); ++i) u_a_(i) = u(agent_in[static_cast<std::size_t>(i)]);
+  Q1y_.noalias() = task_.Q1 * y;
+  Ru_a_.noalias() = task_.R * u_a_;
+  return y.dot(Q1y_) + u_a_.dot(Ru_a_);
+}
+
+agent::UpdateOutcome LearningAgent::observe(const Eigen::Ref<const Eigen::VectorXd>& y, double cost,
+                                            const Eigen::Ref<const Eigen::VectorXd>& y_next) {
+  const agent::UpdateOutcome outcome = learner_.observe(y, u_a_, cost, y_next);
+  if (outcome.updated()) agent::full_gain(task_, learner_.K(), supervisor_K_, K_full_);
+  return outcome;
+}
+
+}  // namespace scl::experiment

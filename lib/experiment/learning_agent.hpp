@@ -1,0 +1,100 @@
+#pragma once
+// The learner's side of a stage (SPEC §1 steps 2 and 5, §4): the LQT task of the true plant
+// and reference, the Q-learner with its exploration noise, and the supervisor's fixed rows.
+// Each step: act(y) proposes u, cost(y, u) prices the input finally applied, observe(...)
+// feeds the transition to the learner.
+#include <Eigen/Dense>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "agent/lqt_task.hpp"
+#include "agent/q_learner.hpp"
+#include "experiment/environment.hpp"
+#include "experiment/spec.hpp"
+#include "signal/excitation.hpp"
+
+namespace scl::experiment {
+
+/// What a stage hands on to the next (SPEC §7).
+struct Carry {
+  Eigen::MatrixXd H;                     ///< final kernel of the previous stage
+  std::vector<std::string> kernel_names; ///< its signal names
+  Eigen::MatrixXd supervisor_K;          ///< the previous stage's supervisor gain
+  std::vector<std::string> supervisor_input_names;
+  std::vector<std::string> X_names;      ///< columns of supervisor_K
+  const PlantSpec* plant{nullptr};       ///< the previous stage's plant
+};
+
+/// A stage's initial kernel when it is carried over from the previous stage (SPEC §7).
+struct KernelTransfer {
+  Eigen::MatrixXd H;
+  /// Per kernel signal: index in the previous kernel, -1 new, -2 seeded from the supervisor.
+  std::vector<int> source_index;
+  std::string note;
+};
+
+/// The initial kernel of a stage from the previous one (SPEC §7).
+KernelTransfer transferred_kernel(const TransferSpec& spec, const Carry& previous,
+                                  const std::vector<std::string>& kernel_names,
+                                  const std::vector<std::string>& agent_input_names);
+
+/// Supervisor gain (m_s x (n+p)) of a stage; problems are appended to `note`.
+Eigen::MatrixXd supervisor_gain(const SupervisorSpec& spec, const agent::LqtTask& task,
+                                std::string* note);
+
+/// Relative gain error ‖K − K*‖_F / ‖K*‖_F (∞ when K* is unavailable).
+double gain_error(const Eigen::MatrixXd& K, const Eigen::MatrixXd& K_star);
+
+class LearningAgent {
+ public:
+  /// `previous` (nullptr in the first stage) is the kernel to transfer from. The excitation
+  /// draws from the stream (seed, stage, kExcitation).
+  LearningAgent(const StageSpec& spec, const Environment& env, const Carry* previous,
+                std::uint64_t seed, int stage_index);
+  LearningAgent(const LearningAgent&) = delete;
+  LearningAgent& operator=(const LearningAgent&) = delete;
+
+  /// u = −K y + e on the agent's rows, −k_s y + e on the supervisor's, before saturation.
+  /// Does not allocate.
+  void act(const Eigen::Ref<const Eigen::VectorXd>& y, Eigen::Ref<Eigen::VectorXd> u);
+  /// c = y'Q1y + u_a'Ru_a for the agent's rows u_a of the applied input `u`; keeps u_a for
+  /// observe(). Does not allocate.
+  double cost(const Eigen::Ref<const Eigen::VectorXd>& y, const Eigen::Ref<const Eigen::VectorXd>& u);
+  /// The learner's transition (y, u_a, c, y_next); an accepted update also updates full_gain().
+  /// Does not allocate.
+  agent::UpdateOutcome observe(const Eigen::Ref<const Eigen::VectorXd>& y, double cost,
+                               const Eigen::Ref<const Eigen::VectorXd>& y_next);
+
+  /// e of the last act(), on every plant input.
+  const Eigen::VectorXd& excitation() const { return e_; }
+  /// m x (n+p) gain of the policy: the agent's rows from the current kernel, the supervisor's.
+  const Eigen::MatrixXd& full_gain() const { return K_full_; }
+  const agent::QLearner& learner() const { return learner_; }
+  const agent::LqtTask& task() const { return task_; }
+  const Eigen::MatrixXd& supervisor_K() const { return supervisor_K_; }
+  const agent::Optimum& optimum() const { return optimum_; }
+  const Eigen::MatrixXd& initial_H() const { return initial_H_; }
+  /// Set when the kernel was carried over from the previous stage.
+  const KernelTransfer* transfer() const { return transferred_ ? &transfer_ : nullptr; }
+  /// Numerical trouble met while setting up (supervisor LQR, the optimum).
+  const std::string& note() const { return note_; }
+  bool learning() const { return learning_; }
+
+ private:
+  agent::LqtTask task_;
+  std::string note_;
+  Eigen::MatrixXd supervisor_K_;
+  agent::Optimum optimum_;
+  KernelTransfer transfer_;
+  bool transferred_{false};
+  Eigen::MatrixXd initial_H_;
+  agent::QLearner learner_;
+  bool learning_;
+  std::unique_ptr<signal::Excitation> excitation_;
+  Eigen::MatrixXd K_full_;
+  Eigen::VectorXd e_, Ky_, u_a_, Q1y_, Ru_a_;
+};
+
+}  // namespace scl::experiment

@@ -1,0 +1,83 @@
+#include "experiment/model_handoff.hpp"
+
+#include <fmt/format.h>
+
+#include <utility>
+
+namespace scl::experiment {
+
+ModelHandoff::ModelHandoff(const StageSpec& spec, const agent::LqtTask& task,
+                           const Eigen::MatrixXd& supervisor_K, safety::SafetyFilter& filter,
+                           std::function<void(bool)> model_solve)
+    : filter_(filter),
+      n_(task.n),
+      p_(task.p),
+      imodel_{Eigen::MatrixXd::Zero(task.n + task.p, task.n + task.p),
+              Eigen::MatrixXd::Zero(task.n + task.p, task.n + task.p),
+              Eigen::MatrixXd::Zero(task.n + task.p, task.m),
+              Eigen::MatrixXd::Zero(task.n + task.p, task.m)},
+      task_est_(task),
+      supervisor_K_(supervisor_K),
+      model_solve_(std::move(model_solve)) {
+  const auto* sherpa = std::get_if<SherpaSpec>(&spec.safety);
+  if (sherpa == nullptr && !spec.sysid.enabled) return;
+  identifier_ = std::make_unique<sysid::LeastSquaresIdentifier>(spec.sysid.options, task.n, task.m, task.p);
+  if (sherpa != nullptr) {
+    model_backup_ = sherpa->model_backup;
+    model_backup_every_ = sherpa->model_backup_every;
+  }
+  for (const char* mat : {"A", "B", "F"}) {
+    const Eigen::Index rows = mat[0] == 'F' ? task.p : task.n;
+    const Eigen::Index cols = mat[0] == 'A' ? task.n : (mat[0] == 'B' ? task.m : task.p);
+    for (Eigen::Index i = 0; i < rows; ++i)
+      for (Eigen::Index j = 0; j < cols; ++j) names_.push_back(fmt::format("{}[{},{}]", mat, i, j));
+  }
+}
+
+ModelHandoff::Step ModelHandoff::observe(const Eigen::Ref<const Eigen::VectorXd>& y,
+                                         const Eigen::Ref<const Eigen::VectorXd>& u,
+                                         const Eigen::Ref<const Eigen::VectorXd>& y_next,
+                                         std::int64_t k) {
+  Step step;
+  step.valid = identifier_->observe(y.head(n_), u, y_next.head(n_), y.tail(p_), y_next.tail(p_));
+  if (!step.valid || identifier_->updates() == seen_updates_) return step;
+  seen_updates_ = identifier_->updates();
+  step.new_model = true;
+  hand_on();
+  if (model_backup_ && (last_gain_step_ < 0 || k - last_gain_step_ >= model_backup_every_)) {
+    last_gain_step_ = k;
+    offer_model_gain();
+  }
+  return step;
+}
+
+void ModelHandoff::hand_on() {
+  const sysid::UncertainModel& est = identifier_->model();
+  imodel_.Tc.topLeftCorner(n_, n_) = est.A;
+  imodel_.Tc.bottomRightCorner(p_, p_) = est.F;
+  imodel_.Tr.topLeftCorner(n_, n_) = est.dA;
+  imodel_.Tr.bottomRightCorner(p_, p_) = est.dF;
+  imodel_.Bc.topRows(n_) = est.B;
+  imodel_.Br.topRows(n_) = est.dB;
+  filter_.set_model(imodel_);
+}
+
+// Offered only if it stabilises the identified model: an unstable gain cannot certify anyway.
+void ModelHandoff::offer_model_gain() {
+  if (model_solve_) model_solve_(true);
+  task_est_.T = imodel_.Tc;
+  task_est_.B1 = imodel_.Bc;
+  const agent::Optimum ce = agent::lqt_optimum(task_est_, supervisor_K_);
+  bool offered = false;
+  if (ce.ok()) {
+    const Eigen::MatrixXd K_ce = agent::full_gain(task_est_, ce.K, supervisor_K_);
+    if (K_ce.allFinite() && agent::closed_loop_radius(task_est_, K_ce) < 1.0) {
+      filter_.set_model_gain(K_ce);
+      offered = true;
+    }
+  }
+  if (!offered) filter_.clear_model_gain();
+  if (model_solve_) model_solve_(false);
+}
+
+}  // namespace scl::experiment

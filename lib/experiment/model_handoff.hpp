@@ -1,0 +1,69 @@
+#pragma once
+// Online identification handed on to the safety filter (SPEC §5–6): the least-squares estimate
+// of [A B] and F becomes, at each new solve, the filter's interval model of the augmented
+// dynamics [x; r] and, with `safety.model_backup`, every `model_backup_every` steps the
+// certainty-equivalent LQT gain of its midpoint (same Q, R, γ and supervisor rows as the
+// agent's task). It knows the filter only through safety::SafetyFilter.
+#include <Eigen/Dense>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "agent/lqt_task.hpp"
+#include "experiment/spec.hpp"
+#include "interval/interval_model.hpp"
+#include "safety/safety_filter.hpp"
+#include "sysid/least_squares_identifier.hpp"
+
+namespace scl::experiment {
+
+class ModelHandoff {
+ public:
+  /// What one observed transition did.
+  struct Step {
+    bool valid{false};      ///< the identifier has a model
+    bool new_model{false};  ///< a new solve, handed to the filter at this step
+  };
+
+  /// Identifies when the stage has a safety filter or `sysid.enabled`; else enabled() is false
+  /// and observe() must not be called. `model_solve` (may be empty) brackets the gain's DARE,
+  /// the one allocating part (RunOptions::model_solve).
+  ModelHandoff(const StageSpec& spec, const agent::LqtTask& task, const Eigen::MatrixXd& supervisor_K,
+               safety::SafetyFilter& filter, std::function<void(bool)> model_solve = {});
+  ModelHandoff(const ModelHandoff&) = delete;
+  ModelHandoff& operator=(const ModelHandoff&) = delete;
+
+  bool enabled() const { return identifier_ != nullptr; }
+  /// Feeds the measured transition (y, u) → y_next of step `k`. Does not allocate, except the
+  /// model gain's DARE (see the constructor).
+  Step observe(const Eigen::Ref<const Eigen::VectorXd>& y, const Eigen::Ref<const Eigen::VectorXd>& u,
+               const Eigen::Ref<const Eigen::VectorXd>& y_next, std::int64_t k);
+  /// The current estimate (valid once a first solve succeeded).
+  const sysid::UncertainModel& model() const { return identifier_->model(); }
+  /// The interval model last handed to the filter.
+  const interval::IntervalModel& interval_model() const { return imodel_; }
+  /// Names of [vec(A) vec(B) vec(F)], row-major ("A[0,1]"); empty when not enabled.
+  const std::vector<std::string>& parameter_names() const { return names_; }
+
+ private:
+  void hand_on();
+  void offer_model_gain();
+
+  std::unique_ptr<sysid::LeastSquaresIdentifier> identifier_;
+  safety::SafetyFilter& filter_;
+  Eigen::Index n_, p_;
+  interval::IntervalModel imodel_;
+  std::vector<std::string> names_;
+  std::int64_t seen_updates_{0};
+  // The model-based backup (SherpaSpec::model_backup).
+  bool model_backup_{false};
+  int model_backup_every_{0};
+  std::int64_t last_gain_step_{-1};
+  agent::LqtTask task_est_;  ///< the agent's task with the identified midpoint's T, B1
+  Eigen::MatrixXd supervisor_K_;
+  std::function<void(bool)> model_solve_;
+};
+
+}  // namespace scl::experiment

@@ -1,0 +1,231 @@
+#include "experiment/recorder.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "safety/safe_set.hpp"
+
+namespace scl::experiment {
+
+namespace {
+
+// Coverage counts a true parameter as inside its bound up to rounding: noise-free data give
+// bounds at rounding level, where the literal comparison is a coin toss.
+constexpr double kCoverageTolerance = 1e-9;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+}  // namespace
+
+Recorder::Recorder(const StageSpec& spec, std::uint64_t seed, int stage_index,
+                   const Environment& env, const LearningAgent& agent, const SafetySetup& safety,
+                   const ModelHandoff& handoff, spdlog::logger* log)
+    : stage_index_(stage_index),
+      log_(log),
+      sss_(safety.filter->sss()),
+      C1_(agent.task().C1),
+      rmse_from_(spec.rmse_after - 1e-9 * spec.dt),
+      record_every_(std::max(1, spec.sysid.record_every)),
+      A_true_(env.model().A),
+      B_true_(env.model().B),
+      F_true_(env.reference().F()),
+      radius_of_(agent.task()) {
+  rec_.name = spec.name;
+  rec_.dt = spec.dt;
+  rec_.seed = seed;
+  name_signals(spec, env, agent);
+  rec_.restricted_names = safety.restricted_names;
+  rec_.sysid_names = handoff.parameter_names();
+  rec_.supervisor_K = agent.supervisor_K();
+  rec_.metrics.note = agent.note();
+  rec_.metrics.optimum_ok = agent.optimum().ok();
+  if (agent.optimum().ok()) {
+    rec_.optimum_H = agent.optimum().H;
+    rec_.optimum_K = agent.optimum().K;
+  }
+  rec_.initial_H = agent.initial_H();
+  if (const KernelTransfer* tr = agent.transfer()) {
+    rec_.transfer_source = tr->source_index;
+    rec_.transfer_note = tr->note;
+  }
+  size_buffers(spec.steps() * spec.episodes, agent, handoff);
+  err_.resize(C1_.rows());
+  sq_err_ = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(tracking_rows_.size()));
+}
+
+void Recorder::name_signals(const StageSpec& spec, const Environment& env, const LearningAgent& agent) {
+  const agent::LqtTask& task = agent.task();
+  rec_.state_names = env.model().state_names;
+  rec_.input_names = env.model().input_names;
+  rec_.reference_names = env.reference().names();
+  for (int i : task.agent_inputs) rec_.agent_input_names.push_back(env.model().input_names[static_cast<std::size_t>(i)]);
+  for (int i : task.supervisor_inputs) rec_.supervisor_input_names.push_back(env.model().input_names[static_cast<std::size_t>(i)]);
+  rec_.kernel_names = task.Z_names();
+  for (std::size_t e = 0; e < spec.task.errors.size(); ++e)
+    if (!spec.task.errors[e].reference.empty()) {
+      tracking_rows_.push_back(static_cast<Eigen::Index>(e));
+      rec_.tracking_names.push_back(spec.task.errors[e].state + "-" + spec.task.errors[e].reference);
+    }
+}
+
+void Recorder::size_buffers(std::int64_t total, const LearningAgent& agent, const ModelHandoff& handoff) {
+  const agent::LqtTask& task = agent.task();
+  const Eigen::Index n = task.n, p = task.p, m = task.m, ma = task.m_a(), nx = n + p;
+  rec_.t.resize(total);
+  rec_.episode.resize(total);
+  rec_.x.resize(total, n);
+  rec_.x_meas.resize(total, n);
+  rec_.r.resize(total, p);
+  rec_.u.resize(total, m);
+  rec_.u_agent.resize(total, m);
+  rec_.cost.resize(total);
+  const auto N = static_cast<std::size_t>(total);
+  rec_.safety_mode.assign(N, -1);
+  const auto nr = static_cast<Eigen::Index>(rec_.restricted_names.size());
+  rec_.sss_lower.resize(total, nr);
+  rec_.sss_upper.resize(total, nr);
+  rec_.backup_steps_left.assign(N, 0);
+  rec_.candidates_tried.assign(N, 0);
+  rec_.backup_index.assign(N, -1);
+  rec_.backup_source.assign(N, 0);
+  const auto nparams = static_cast<Eigen::Index>(rec_.sysid_names.size());
+  sysid_capacity_ = handoff.enabled() ? total / record_every_ + 1 : 0;
+  rec_.sysid_estimate.resize(sysid_capacity_, nparams);
+  rec_.sysid_bound.resize(sysid_capacity_, nparams);
+  rec_.sysid_t.reserve(static_cast<std::size_t>(sysid_capacity_));
+  rec_.sysid_coverage.reserve(static_cast<std::size_t>(sysid_capacity_));
+  // One entry per epoch that can end in this stage (one observation per step), trimmed to
+  // the attempted updates in finish().
+  const std::size_t updates =
+      agent.learning() ? static_cast<std::size_t>(total / agent.learner().epoch_length()) : 0;
+  KernelUpdate sized;
+  sized.H.resize(nx + ma, nx + ma);
+  sized.K.resize(ma, nx);
+  rec_.updates.assign(updates, sized);
+}
+
+void Recorder::proposal(std::int64_t k, const Eigen::Ref<const Eigen::VectorXd>& u) {
+  rec_.u_agent.row(k) = u.transpose();
+}
+
+void Recorder::step(std::int64_t k, double t, int episode, const Environment& env,
+                    const Eigen::Ref<const Eigen::VectorXd>& y,
+                    const Eigen::Ref<const Eigen::VectorXd>& u, double cost,
+                    const safety::Decision& decision) {
+  const auto ki = static_cast<std::size_t>(k);
+  rec_.safety_mode[ki] = static_cast<std::int8_t>(decision.mode);
+  rec_.backup_steps_left[ki] = decision.backup_steps_left;
+  rec_.candidates_tried[ki] = decision.candidates_tried;
+  rec_.backup_index[ki] = decision.backup_index;
+  rec_.backup_source[ki] = static_cast<std::int8_t>(decision.backup_source);
+  if (decision.intervened()) ++rec_.metrics.interventions;
+  if (sss_ != nullptr) {
+    rec_.sss_lower.row(k) = sss_->lower().transpose();
+    rec_.sss_upper.row(k) = sss_->upper().transpose();
+  }
+  const Eigen::VectorXd& x = env.x();
+  const Eigen::Index n = x.size();
+  rec_.t(k) = t;
+  rec_.episode(k) = episode;
+  rec_.x.row(k) = x.transpose();
+  rec_.x_meas.row(k) = y.head(n).transpose();
+  rec_.r.row(k) = env.r().transpose();
+  rec_.u.row(k) = u.transpose();
+  rec_.cost(k) = cost;
+
+  certified_ = certified_ || decision.mode == safety::Mode::kApprove || decision.mode == safety::Mode::kSuggest;
+  if (env.in_fatal_set()) {
+    ++rec_.metrics.fss_entries;
+    if (decision.mode == safety::Mode::kInactive) ++rec_.metrics.fss_entries_unfiltered;
+    if (certified_) ++rec_.metrics.fss_entries_certified;
+  }
+  err_.noalias() = C1_.leftCols(n) * x;
+  err_.noalias() += C1_.rightCols(env.r().size()) * env.r();
+  if (t >= rmse_from_) {
+    ++rmse_steps_;
+    for (std::size_t j = 0; j < tracking_rows_.size(); ++j) {
+      const double v = err_(tracking_rows_[j]);
+      sq_err_(static_cast<Eigen::Index>(j)) += v * v;
+    }
+  }
+}
+
+void Recorder::identification(std::int64_t k, double t, ModelHandoff::Step step,
+                              const sysid::UncertainModel& est) {
+  if (step.new_model && rec_.metrics.first_model_time < 0) rec_.metrics.first_model_time = t;
+  if (k % record_every_ != 0 || rec_.sysid_rows >= sysid_capacity_) return;
+  const std::int64_t row = rec_.sysid_rows++;
+  rec_.sysid_t.push_back(t);
+  if (!step.valid) {
+    rec_.sysid_estimate.row(row).setConstant(kNaN);
+    rec_.sysid_bound.row(row).setConstant(kNaN);
+    rec_.sysid_coverage.push_back(kNaN);
+    return;
+  }
+  Eigen::Index c = 0;
+  for (const Eigen::MatrixXd* M : {&est.A, &est.B, &est.F})
+    for (Eigen::Index i = 0; i < M->rows(); ++i)
+      for (Eigen::Index j = 0; j < M->cols(); ++j) rec_.sysid_estimate(row, c++) = (*M)(i, j);
+  c = 0;
+  for (const Eigen::MatrixXd* M : {&est.dA, &est.dB, &est.dF})
+    for (Eigen::Index i = 0; i < M->rows(); ++i)
+      for (Eigen::Index j = 0; j < M->cols(); ++j) rec_.sysid_bound(row, c++) = (*M)(i, j);
+  rec_.sysid_coverage.push_back(sysid::coverage(est, A_true_, B_true_, F_true_, kCoverageTolerance));
+}
+
+void Recorder::update(double t, const agent::UpdateOutcome& o, const LearningAgent& agent) {
+  if (update_count_ == rec_.updates.size()) rec_.updates.emplace_back();  // not reached: sized
+  KernelUpdate& up = rec_.updates[update_count_++];
+  up.t = t;
+  up.status = static_cast<int>(o.status);
+  up.condition = o.condition;
+  up.rank = static_cast<int>(o.rank);
+  up.H = agent.learner().H();
+  up.K = agent.learner().K();
+  up.gain_error = agent.optimum().ok() ? gain_error(agent.learner().K(), agent.optimum().K) : kNaN;
+  up.closed_loop_radius = radius_of_(agent.full_gain());
+  if (o.updated()) {
+    ++rec_.metrics.updates_accepted;
+  } else {
+    ++rec_.metrics.updates_rejected;
+    if (log_)
+      log_->debug("stage {} t={:.2f}: epoch rejected: {} (condition {:.3g}); kernel kept",
+                  stage_index_, t, agent::to_string(o.status), o.condition);
+  }
+}
+
+void Recorder::diverged(double t, int episode) {
+  rec_.metrics.diverged = true;
+  rec_.metrics.note += "state diverged at t=" + std::to_string(t) + " s of episode " +
+                       std::to_string(episode) + "; stage ended early; ";
+}
+
+StageRecord Recorder::finish(std::int64_t steps, const LearningAgent& agent,
+                             const ModelHandoff& handoff,
+                             std::chrono::steady_clock::time_point wall_start) {
+  rec_.steps = steps;
+  rec_.updates.resize(update_count_);
+  StageMetrics& mt = rec_.metrics;
+  if (handoff.enabled() && handoff.model().valid)
+    mt.sysid_coverage = sysid::coverage(handoff.model(), A_true_, B_true_, F_true_, kCoverageTolerance);
+  mt.closed_loop_radius = agent::closed_loop_radius(agent.task(), agent.full_gain());
+  mt.stabilising = mt.closed_loop_radius < 1.0;
+  mt.gain_error = agent.optimum().ok() ? gain_error(agent.learner().K(), agent.optimum().K) : kNaN;
+  const auto rows = static_cast<Eigen::Index>(tracking_rows_.size());
+  if (rows > 0 && rmse_steps_ > 0) {
+    mt.tracking_rmse_per_signal = (sq_err_ / static_cast<double>(rmse_steps_)).cwiseSqrt();
+    mt.tracking_rmse = std::sqrt(sq_err_.sum() / static_cast<double>(rmse_steps_ * rows));
+  } else {
+    mt.tracking_rmse_per_signal = Eigen::VectorXd::Zero(rows);
+    mt.tracking_rmse = kNaN;
+  }
+  mt.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  rec_.final_H = agent.learner().H();
+  rec_.final_K = agent.learner().K();
+  return std::move(rec_);
+}
+
+}  // namespace scl::experiment

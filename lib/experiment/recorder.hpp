@@ -1,0 +1,79 @@
+#pragma once
+// The only writer of a stage's StageRecord (SPEC §9, the README's HDF5 layout): it sizes every
+// buffer when the stage is set up, so recording a step, an identified model or a kernel update
+// copies into place and does not allocate, and it accumulates the metrics (FSS counts, tracking
+// RMSE, interventions) that finish() completes.
+#include <Eigen/Dense>
+#include <chrono>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "agent/lqt_task.hpp"
+#include "experiment/environment.hpp"
+#include "experiment/learning_agent.hpp"
+#include "experiment/model_handoff.hpp"
+#include "experiment/record.hpp"
+#include "experiment/safety_setup.hpp"
+#include "safety/safety_filter.hpp"
+
+namespace spdlog {
+class logger;
+}
+
+namespace scl::experiment {
+
+class Recorder {
+ public:
+  /// Sizes the record for spec.episodes · spec.steps() steps. `log` (may be null) gets a debug
+  /// line per rejected epoch.
+  Recorder(const StageSpec& spec, std::uint64_t seed, int stage_index, const Environment& env,
+           const LearningAgent& agent, const SafetySetup& safety, const ModelHandoff& handoff,
+           spdlog::logger* log = nullptr);
+  Recorder(const Recorder&) = delete;
+  Recorder& operator=(const Recorder&) = delete;
+
+  std::int64_t capacity() const { return static_cast<std::int64_t>(rec_.t.size()); }
+
+  // Each of the following records step k < capacity() and does not allocate.
+  /// The input proposed by the agent and supervisor, before saturation and the filter.
+  void proposal(std::int64_t k, const Eigen::Ref<const Eigen::VectorXd>& u);
+  /// Step k at time t of an episode, before the environment steps: its true state and
+  /// reference, the measurement y, the applied input u with its cost, the filter's decision.
+  void step(std::int64_t k, double t, int episode, const Environment& env,
+            const Eigen::Ref<const Eigen::VectorXd>& y, const Eigen::Ref<const Eigen::VectorXd>& u,
+            double cost, const safety::Decision& decision);
+  /// The identifier after step k's transition, which ends at t; a row every record_every steps.
+  void identification(std::int64_t k, double t, ModelHandoff::Step step,
+                      const sysid::UncertainModel& estimate);
+  /// An attempted kernel update at t, after the agent has taken it (or kept its kernel).
+  void update(double t, const agent::UpdateOutcome& outcome, const LearningAgent& agent);
+
+  /// The stage ended early with the state diverged at t of `episode` (allocates the note).
+  void diverged(double t, int episode);
+  /// The record of the `steps` steps simulated, with the final metrics and kernel.
+  StageRecord finish(std::int64_t steps, const LearningAgent& agent, const ModelHandoff& handoff,
+                     std::chrono::steady_clock::time_point wall_start);
+
+ private:
+  void name_signals(const StageSpec& spec, const Environment& env, const LearningAgent& agent);
+  void size_buffers(std::int64_t total, const LearningAgent& agent, const ModelHandoff& handoff);
+
+  StageRecord rec_;
+  int stage_index_;
+  spdlog::logger* log_;
+  const safety::SafeSet* sss_;
+  Eigen::MatrixXd C1_;                      ///< tracking errors of the task
+  std::vector<Eigen::Index> tracking_rows_; ///< the errors with a reference
+  double rmse_from_;                        ///< s within an episode
+  int record_every_;
+  std::int64_t sysid_capacity_{0};
+  std::size_t update_count_{0};
+  std::int64_t rmse_steps_{0};
+  bool certified_{false};                   ///< the filter has certified an action
+  Eigen::MatrixXd A_true_, B_true_, F_true_;
+  agent::ClosedLoopRadius radius_of_;
+  Eigen::VectorXd err_, sq_err_;
+};
+
+}  // namespace scl::experiment
