@@ -30,15 +30,16 @@ signal::Saturation make_saturation(const BoundsSpec& bounds, Eigen::Index m) {
 }  // namespace
 
 plant::LtiModel build_plant(const PlantSpec& spec, double dt) {
-  const plant::LtiModel model = std::visit(
-      Overloaded{
-          [](const plant::LtiParams& p) { return plant::make_lti(p); },
-          [](const plant::MsdParams& p) { return plant::mass_spring_damper(p); },
-          [](const QuadrotorSpec& q) {
-            return q.rotor_inputs ? plant::quadrotor_rotor_input(q.params) : plant::quadrotor(q.params);
-          },
-      },
-      spec);
+  const plant::LtiModel model =
+      std::visit(Overloaded{
+                     [](const plant::LtiParams& p) { return plant::make_lti(p); },
+                     [](const plant::MsdParams& p) { return plant::mass_spring_damper(p); },
+                     [](const QuadrotorSpec& q) {
+                       return q.rotor_inputs ? plant::quadrotor_rotor_input(q.params)
+                                             : plant::quadrotor(q.params);
+                     },
+                 },
+                 spec);
   return plant::discretise(model, dt);
 }
 

@@ -26,7 +26,8 @@ void map_to_rotor_speeds(const Carry& previous, Eigen::MatrixXd* H_prev,
                          std::vector<std::string>* prev_names) {
   const auto* quad = previous.plant ? std::get_if<QuadrotorSpec>(previous.plant) : nullptr;
   if (quad == nullptr || quad->rotor_inputs)
-    throw std::invalid_argument("transfer.map_rotor_speeds needs a force/torque quadrotor stage before it");
+    throw std::invalid_argument(
+        "transfer.map_rotor_speeds needs a force/torque quadrotor stage before it");
   const Eigen::Matrix4d xi = plant::rotor_mapping(quad->params);
   const char* forces[4] = {"f_t", "tau_x", "tau_y", "tau_z"};
   const auto d = static_cast<Eigen::Index>(prev_names->size());
@@ -34,11 +35,16 @@ void map_to_rotor_speeds(const Carry& previous, Eigen::MatrixXd* H_prev,
   std::vector<int> cols;
   for (const char* f : forces) cols.push_back(plant::index_of(*prev_names, f));
   for (int c : cols)
-    if (c < 0) throw std::invalid_argument("transfer.map_rotor_speeds: the previous agent must drive f_t, tau_x, tau_y, tau_z");
+    if (c < 0)
+      throw std::invalid_argument(
+          "transfer.map_rotor_speeds: the previous agent must drive f_t, tau_x, tau_y, tau_z");
   for (int a = 0; a < 4; ++a)
-    for (int b = 0; b < 4; ++b) S(cols[static_cast<std::size_t>(a)], cols[static_cast<std::size_t>(b)]) = xi(a, b);
+    for (int b = 0; b < 4; ++b)
+      S(cols[static_cast<std::size_t>(a)], cols[static_cast<std::size_t>(b)]) = xi(a, b);
   *H_prev = S.transpose() * *H_prev * S;
-  for (int a = 0; a < 4; ++a) (*prev_names)[static_cast<std::size_t>(cols[static_cast<std::size_t>(a)])] = "Omega" + std::to_string(a + 1);
+  for (int a = 0; a < 4; ++a)
+    (*prev_names)[static_cast<std::size_t>(cols[static_cast<std::size_t>(a)])] =
+        "Omega" + std::to_string(a + 1);
 }
 
 // A new agent input j that the supervisor drove starts as the Q-function of the supervisor's
@@ -71,7 +77,8 @@ int seed_from_supervisor(const Carry& previous, const std::vector<std::string>& 
   return seeded;
 }
 
-std::vector<std::string> agent_input_names(const agent::LqtTask& task, const plant::LtiModel& model) {
+std::vector<std::string> agent_input_names(const agent::LqtTask& task,
+                                           const plant::LtiModel& model) {
   std::vector<std::string> names;
   for (int i : task.agent_inputs) names.push_back(model.input_names[static_cast<std::size_t>(i)]);
   return names;
@@ -113,7 +120,8 @@ KernelTransfer transferred_kernel(const TransferSpec& spec, const Carry& previou
                          : 0;
   note += fmt::format("kernel transfer copied {} entries ({} signals carried, {} new, {} dropped)",
                       tr.copied_entries, tr.carried.size(), tr.added.size(), tr.dropped.size());
-  if (seeded > 0) note += fmt::format("; {} new agent inputs start from the supervisor's gain", seeded);
+  if (seeded > 0)
+    note += fmt::format("; {} new agent inputs start from the supervisor's gain", seeded);
   out.note = note;
   return out;
 }
@@ -123,21 +131,22 @@ Eigen::MatrixXd supervisor_gain(const SupervisorSpec& spec, const agent::LqtTask
   const auto ms = static_cast<Eigen::Index>(task.supervisor_inputs.size());
   Eigen::MatrixXd Ks = Eigen::MatrixXd::Zero(ms, task.n + task.p);
   if (ms == 0) return Ks;
-  std::visit(Overloaded{
-                 [&](const NoSupervisor&) {},
-                 [&](const LqrSupervisor& s) {
-                   const Eigen::MatrixXd Q = signal::broadcast(s.Q, task.n, "supervisor.Q").asDiagonal();
-                   const Eigen::MatrixXd R = signal::broadcast(s.R, task.m, "supervisor.R").asDiagonal();
-                   const auto res = agent::supervisor_lqr(task, Q, R, &Ks);
-                   if (!res.ok()) *note += "supervisor LQR failed: " + res.message + "; ";
-                 },
-                 [&](const GainSupervisor& s) {
-                   if (s.K.rows() != ms || s.K.cols() != task.n + task.p)
-                     throw std::invalid_argument("supervisor gains have the wrong shape");
-                   Ks = s.K;
-                 },
-             },
-             spec);
+  std::visit(
+      Overloaded{
+          [&](const NoSupervisor&) {},
+          [&](const LqrSupervisor& s) {
+            const Eigen::MatrixXd Q = signal::broadcast(s.Q, task.n, "supervisor.Q").asDiagonal();
+            const Eigen::MatrixXd R = signal::broadcast(s.R, task.m, "supervisor.R").asDiagonal();
+            const auto res = agent::supervisor_lqr(task, Q, R, &Ks);
+            if (!res.ok()) *note += "supervisor LQR failed: " + res.message + "; ";
+          },
+          [&](const GainSupervisor& s) {
+            if (s.K.rows() != ms || s.K.cols() != task.n + task.p)
+              throw std::invalid_argument("supervisor gains have the wrong shape");
+            Ks = s.K;
+          },
+      },
+      spec);
   return Ks;
 }
 

@@ -19,12 +19,12 @@ namespace scl::experiment {
 
 /// What a stage hands on to the next (SPEC §7).
 struct Carry {
-  Eigen::MatrixXd H;                     ///< final kernel of the previous stage
-  std::vector<std::string> kernel_names; ///< its signal names
-  Eigen::MatrixXd supervisor_K;          ///< the previous stage's supervisor gain
+  Eigen::MatrixXd H;                      ///< final kernel of the previous stage
+  std::vector<std::string> kernel_names;  ///< its signal names
+  Eigen::MatrixXd supervisor_K;           ///< the previous stage's supervisor gain
   std::vector<std::string> supervisor_input_names;
-  std::vector<std::string> X_names;      ///< columns of supervisor_K
-  const PlantSpec* plant{nullptr};       ///< the previous stage's plant
+  std::vector<std::string> X_names;  ///< columns of supervisor_K
+  const PlantSpec* plant{nullptr};   ///< the previous stage's plant
 };
 
 /// A stage's initial kernel when it is carried over from the previous stage (SPEC §7).
@@ -61,7 +61,8 @@ class LearningAgent {
   void act(const Eigen::Ref<const Eigen::VectorXd>& y, Eigen::Ref<Eigen::VectorXd> u);
   /// c = y'Q1y + u_a'Ru_a for the agent's rows u_a of the applied input `u`; keeps u_a for
   /// observe(). Does not allocate.
-  double cost(const Eigen::Ref<const Eigen::VectorXd>& y, const Eigen::Ref<const Eigen::VectorXd>& u);
+  double cost(const Eigen::Ref<const Eigen::VectorXd>& y,
+              const Eigen::Ref<const Eigen::VectorXd>& u);
   /// The learner's transition (y, u_a, c, y_next); an accepted update also updates full_gain().
   /// Does not allocate.
   agent::UpdateOutcome observe(const Eigen::Ref<const Eigen::VectorXd>& y, double cost,

@@ -21,7 +21,8 @@ ModelHandoff::ModelHandoff(const StageSpec& spec, const agent::LqtTask& task,
       model_solve_(std::move(model_solve)) {
   const auto* sherpa = std::get_if<SherpaSpec>(&spec.safety);
   if (sherpa == nullptr && !spec.sysid.enabled) return;
-  identifier_ = std::make_unique<sysid::LeastSquaresIdentifier>(spec.sysid.options, task.n, task.m, task.p);
+  identifier_ =
+      std::make_unique<sysid::LeastSquaresIdentifier>(spec.sysid.options, task.n, task.m, task.p);
   if (sherpa != nullptr) {
     model_backup_ = sherpa->model_backup;
     model_backup_every_ = sherpa->model_backup_every;

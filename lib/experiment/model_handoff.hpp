@@ -30,15 +30,17 @@ class ModelHandoff {
   /// Identifies when the stage has a safety filter or `sysid.enabled`; else enabled() is false
   /// and observe() must not be called. `model_solve` (may be empty) brackets the gain's DARE,
   /// the one allocating part (RunOptions::model_solve).
-  ModelHandoff(const StageSpec& spec, const agent::LqtTask& task, const Eigen::MatrixXd& supervisor_K,
-               safety::SafetyFilter& filter, std::function<void(bool)> model_solve = {});
+  ModelHandoff(const StageSpec& spec, const agent::LqtTask& task,
+               const Eigen::MatrixXd& supervisor_K, safety::SafetyFilter& filter,
+               std::function<void(bool)> model_solve = {});
   ModelHandoff(const ModelHandoff&) = delete;
   ModelHandoff& operator=(const ModelHandoff&) = delete;
 
   bool enabled() const { return identifier_ != nullptr; }
   /// Feeds the measured transition (y, u) → y_next of step `k`. Does not allocate, except the
   /// model gain's DARE (see the constructor).
-  Step observe(const Eigen::Ref<const Eigen::VectorXd>& y, const Eigen::Ref<const Eigen::VectorXd>& u,
+  Step observe(const Eigen::Ref<const Eigen::VectorXd>& y,
+               const Eigen::Ref<const Eigen::VectorXd>& u,
                const Eigen::Ref<const Eigen::VectorXd>& y_next, std::int64_t k);
   /// The current estimate (valid once a first solve succeeded).
   const sysid::UncertainModel& model() const { return identifier_->model(); }

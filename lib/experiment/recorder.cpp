@@ -56,22 +56,27 @@ Recorder::Recorder(const StageSpec& spec, std::uint64_t seed, int stage_index,
   sq_err_ = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(tracking_rows_.size()));
 }
 
-void Recorder::name_signals(const StageSpec& spec, const Environment& env, const LearningAgent& agent) {
+void Recorder::name_signals(const StageSpec& spec, const Environment& env,
+                            const LearningAgent& agent) {
   const agent::LqtTask& task = agent.task();
   rec_.state_names = env.model().state_names;
   rec_.input_names = env.model().input_names;
   rec_.reference_names = env.reference().names();
-  for (int i : task.agent_inputs) rec_.agent_input_names.push_back(env.model().input_names[static_cast<std::size_t>(i)]);
-  for (int i : task.supervisor_inputs) rec_.supervisor_input_names.push_back(env.model().input_names[static_cast<std::size_t>(i)]);
+  for (int i : task.agent_inputs)
+    rec_.agent_input_names.push_back(env.model().input_names[static_cast<std::size_t>(i)]);
+  for (int i : task.supervisor_inputs)
+    rec_.supervisor_input_names.push_back(env.model().input_names[static_cast<std::size_t>(i)]);
   rec_.kernel_names = task.Z_names();
   for (std::size_t e = 0; e < spec.task.errors.size(); ++e)
     if (!spec.task.errors[e].reference.empty()) {
       tracking_rows_.push_back(static_cast<Eigen::Index>(e));
-      rec_.tracking_names.push_back(spec.task.errors[e].state + "-" + spec.task.errors[e].reference);
+      rec_.tracking_names.push_back(spec.task.errors[e].state + "-" +
+                                    spec.task.errors[e].reference);
     }
 }
 
-void Recorder::size_buffers(std::int64_t total, const LearningAgent& agent, const ModelHandoff& handoff) {
+void Recorder::size_buffers(std::int64_t total, const LearningAgent& agent,
+                            const ModelHandoff& handoff) {
   const agent::LqtTask& task = agent.task();
   const Eigen::Index n = task.n, p = task.p, m = task.m, ma = task.m_a(), nx = n + p;
   rec_.t.resize(total);
@@ -136,7 +141,8 @@ void Recorder::step(std::int64_t k, double t, int episode, const Environment& en
   rec_.u.row(k) = u.transpose();
   rec_.cost(k) = cost;
 
-  certified_ = certified_ || decision.mode == safety::Mode::kApprove || decision.mode == safety::Mode::kSuggest;
+  certified_ = certified_ || decision.mode == safety::Mode::kApprove ||
+               decision.mode == safety::Mode::kSuggest;
   if (env.in_fatal_set()) {
     ++rec_.metrics.fss_entries;
     if (decision.mode == safety::Mode::kInactive) ++rec_.metrics.fss_entries_unfiltered;
@@ -173,7 +179,8 @@ void Recorder::identification(std::int64_t k, double t, ModelHandoff::Step step,
   for (const Eigen::MatrixXd* M : {&est.dA, &est.dB, &est.dF})
     for (Eigen::Index i = 0; i < M->rows(); ++i)
       for (Eigen::Index j = 0; j < M->cols(); ++j) rec_.sysid_bound(row, c++) = (*M)(i, j);
-  rec_.sysid_coverage.push_back(sysid::coverage(est, A_true_, B_true_, F_true_, kCoverageTolerance));
+  rec_.sysid_coverage.push_back(
+      sysid::coverage(est, A_true_, B_true_, F_true_, kCoverageTolerance));
 }
 
 void Recorder::update(double t, const agent::UpdateOutcome& o, const LearningAgent& agent) {
@@ -210,7 +217,8 @@ StageRecord Recorder::finish(std::int64_t steps, const LearningAgent& agent,
   rec_.updates.resize(update_count_);
   StageMetrics& mt = rec_.metrics;
   if (handoff.enabled() && handoff.model().valid)
-    mt.sysid_coverage = sysid::coverage(handoff.model(), A_true_, B_true_, F_true_, kCoverageTolerance);
+    mt.sysid_coverage =
+        sysid::coverage(handoff.model(), A_true_, B_true_, F_true_, kCoverageTolerance);
   mt.closed_loop_radius = agent::closed_loop_radius(agent.task(), agent.full_gain());
   mt.stabilising = mt.closed_loop_radius < 1.0;
   mt.gain_error = agent.optimum().ok() ? gain_error(agent.learner().K(), agent.optimum().K) : kNaN;
@@ -222,7 +230,8 @@ StageRecord Recorder::finish(std::int64_t steps, const LearningAgent& agent,
     mt.tracking_rmse_per_signal = Eigen::VectorXd::Zero(rows);
     mt.tracking_rmse = kNaN;
   }
-  mt.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  mt.wall_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   rec_.final_H = agent.learner().H();
   rec_.final_K = agent.learner().K();
   return std::move(rec_);

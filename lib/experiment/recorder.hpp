@@ -63,14 +63,14 @@ class Recorder {
   int stage_index_;
   spdlog::logger* log_;
   const safety::SafeSet* sss_;
-  Eigen::MatrixXd C1_;                      ///< tracking errors of the task
-  std::vector<Eigen::Index> tracking_rows_; ///< the errors with a reference
-  double rmse_from_;                        ///< s within an episode
+  Eigen::MatrixXd C1_;                       ///< tracking errors of the task
+  std::vector<Eigen::Index> tracking_rows_;  ///< the errors with a reference
+  double rmse_from_;                         ///< s within an episode
   int record_every_;
   std::int64_t sysid_capacity_{0};
   std::size_t update_count_{0};
   std::int64_t rmse_steps_{0};
-  bool certified_{false};                   ///< the filter has certified an action
+  bool certified_{false};  ///< the filter has certified an action
   Eigen::MatrixXd A_true_, B_true_, F_true_;
   agent::ClosedLoopRadius radius_of_;
   Eigen::VectorXd err_, sq_err_;

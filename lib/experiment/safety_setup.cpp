@@ -12,7 +12,8 @@ namespace scl::experiment {
 
 namespace {
 
-std::vector<int> expand(const std::vector<std::string>& patterns, const std::vector<std::string>& names) {
+std::vector<int> expand(const std::vector<std::string>& patterns,
+                        const std::vector<std::string>& names) {
   std::vector<int> out;
   for (std::size_t i = 0; i < names.size(); ++i)
     for (const auto& pat : patterns)
@@ -23,12 +24,14 @@ std::vector<int> expand(const std::vector<std::string>& patterns, const std::vec
   return out;
 }
 
-safety::SherpaParams sherpa_params(const SherpaSpec& sh, const StageSpec& spec, const agent::LqtTask& task,
-                                   const signal::Saturation& sat, const Eigen::VectorXd& noise_mean,
+safety::SherpaParams sherpa_params(const SherpaSpec& sh, const StageSpec& spec,
+                                   const agent::LqtTask& task, const signal::Saturation& sat,
+                                   const Eigen::VectorXd& noise_mean,
                                    const Eigen::VectorXd& noise_std) {
   safety::SherpaParams p;
   const Eigen::Index nx = task.n + task.p;
-  const Eigen::VectorXd reach = signal::broadcast(sh.sensor_reach, static_cast<Eigen::Index>(sh.restricted.size()), "safety.sensor_reach");
+  const Eigen::VectorXd reach = signal::broadcast(
+      sh.sensor_reach, static_cast<Eigen::Index>(sh.restricted.size()), "safety.sensor_reach");
   p.fss_lower.resize(static_cast<Eigen::Index>(sh.restricted.size()));
   p.fss_upper.resizeLike(p.fss_lower);
   for (std::size_t i = 0; i < sh.restricted.size(); ++i) {
@@ -47,7 +50,8 @@ safety::SherpaParams sherpa_params(const SherpaSpec& sh, const StageSpec& spec, 
         p.closeness.push_back(idx);
         delta.push_back(c.delta);
       }
-  p.delta = Eigen::Map<const Eigen::VectorXd>(delta.data(), static_cast<Eigen::Index>(delta.size()));
+  p.delta =
+      Eigen::Map<const Eigen::VectorXd>(delta.data(), static_cast<Eigen::Index>(delta.size()));
   p.h_min = sh.h_min;
   p.h_max = sh.h_max;
   p.backup_tries = sh.backup_tries;
@@ -60,7 +64,8 @@ safety::SherpaParams sherpa_params(const SherpaSpec& sh, const StageSpec& spec, 
   p.excitation_radius = Eigen::VectorXd::Zero(task.m);
   if (const auto* g = std::get_if<signal::GaussianExcitation>(&spec.excitation)) {
     p.excitation_mean = signal::broadcast(g->mean, task.m, "excitation.mean");
-    p.excitation_radius = sh.excitation_sigmas * signal::broadcast(g->std, task.m, "excitation.std");
+    p.excitation_radius =
+        sh.excitation_sigmas * signal::broadcast(g->std, task.m, "excitation.std");
   } else if (const auto* ms = std::get_if<signal::MultisineExcitation>(&spec.excitation)) {
     // A hard bound: `tones` tones of amplitude a/sqrt(tones) each.
     p.excitation_radius = std::sqrt(static_cast<double>(ms->tones)) *
@@ -90,9 +95,12 @@ SafetySetup make_safety_filter(const StageSpec& spec, const agent::LqtTask& task
     out.filter = std::make_unique<safety::PassThrough>();
     return out;
   }
-  const auto params = sherpa_params(*sherpa, spec, task, env.saturation(), env.noise_mean(), env.noise_std());
-  for (int r : params.restricted) out.restricted_names.push_back(task.X_names[static_cast<std::size_t>(r)]);
-  out.filter = std::make_unique<safety::Sherpa>(params, stream_seed(seed, stage_index, Stream::kSafety));
+  const auto params =
+      sherpa_params(*sherpa, spec, task, env.saturation(), env.noise_mean(), env.noise_std());
+  for (int r : params.restricted)
+    out.restricted_names.push_back(task.X_names[static_cast<std::size_t>(r)]);
+  out.filter =
+      std::make_unique<safety::Sherpa>(params, stream_seed(seed, stage_index, Stream::kSafety));
   return out;
 }
 

@@ -26,7 +26,8 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
   const auto wall_start = std::chrono::steady_clock::now();
   Environment env(spec, ctx.seed, ctx.stage_index);
   LearningAgent agent(spec, env, ctx.previous, ctx.seed, ctx.stage_index);
-  if (ctx.log && agent.transfer()) ctx.log->info("stage {}: {}", ctx.stage_index, agent.transfer()->note);
+  if (ctx.log && agent.transfer())
+    ctx.log->info("stage {}: {}", ctx.stage_index, agent.transfer()->note);
   const SafetySetup safety = make_safety_filter(spec, agent.task(), env, ctx.seed, ctx.stage_index);
   safety::SafetyFilter& filter = *safety.filter;
   ModelHandoff handoff(spec, agent.task(), agent.supervisor_K(), filter, ctx.model_solve);

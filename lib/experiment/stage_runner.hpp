@@ -23,13 +23,13 @@ namespace scl::experiment {
 struct StageContext {
   std::uint64_t seed{1};
   int stage_index{0};
-  const Carry* previous{nullptr};        ///< nullptr for the first stage
-  spdlog::logger* log{nullptr};          ///< optional; the caller owns it
+  const Carry* previous{nullptr};          ///< nullptr for the first stage
+  spdlog::logger* log{nullptr};            ///< optional; the caller owns it
   const std::atomic<bool>* stop{nullptr};  ///< set asynchronously to interrupt (e.g. SIGINT)
   /// Called every `progress_every` steps with (steps done, steps total); may be empty.
   std::function<void(std::int64_t, std::int64_t)> progress;
   std::int64_t progress_every{10000};
-  double divergence_limit{1e6};          ///< |x_i| above this ends the stage as diverged
+  double divergence_limit{1e6};  ///< |x_i| above this ends the stage as diverged
   /// See RunOptions::model_solve; may be empty.
   std::function<void(bool)> model_solve;
 };

@@ -14,7 +14,8 @@ namespace {
 constexpr double kStepTolerance = 1e-14;
 }  // namespace
 
-TEST_CASE("environment: a step is x' = A x + B sat(u) of the discrete model, r' = F r", "[experiment]") {
+TEST_CASE("environment: a step is x' = A x + B sat(u) of the discrete model, r' = F r",
+          "[experiment]") {
   const StageSpec spec = scl_test::one_mass_stage();
   Environment env(spec, 1, 0);
   const plant::LtiModel model = build_plant(spec.plant, spec.dt);
@@ -40,7 +41,8 @@ TEST_CASE("environment: a step is x' = A x + B sat(u) of the discrete model, r' 
   }
 }
 
-TEST_CASE("environment: the same seed repeats the episode, noise is on the plant states only", "[experiment]") {
+TEST_CASE("environment: the same seed repeats the episode, noise is on the plant states only",
+          "[experiment]") {
   StageSpec spec = scl_test::one_mass_stage();
   spec.noise.std = {0.01};
   Environment a(spec, 5, 1), b(spec, 5, 1), c(spec, 6, 1);
@@ -52,8 +54,8 @@ TEST_CASE("environment: the same seed repeats the episode, noise is on the plant
   CHECK(ya == yb);
   CHECK(a.x() == b.x());
   CHECK_FALSE(a.x() == c.x());
-  CHECK(ya.head(n) != a.x());           // measured with noise
-  CHECK(ya.tail(p) == a.r());           // the reference is known exactly
+  CHECK(ya.head(n) != a.x());                               // measured with noise
+  CHECK(ya.tail(p) == a.r());                               // the reference is known exactly
   CHECK((ya.head(n) - a.x()).cwiseAbs().maxCoeff() < 0.1);  // 10 σ
 }
 

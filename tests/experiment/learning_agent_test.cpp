@@ -7,7 +7,8 @@
 using namespace scl;
 using namespace scl::experiment;
 
-TEST_CASE("agent: u = -K y + e on the agent's rows, -k_s y + e on the supervisor's", "[experiment]") {
+TEST_CASE("agent: u = -K y + e on the agent's rows, -k_s y + e on the supervisor's",
+          "[experiment]") {
   const StageSpec spec = scl_test::two_mass_supervised_stage();
   Environment env(spec, 1, 0);
   LearningAgent agent(spec, env, nullptr, 1, 0);
@@ -34,7 +35,8 @@ TEST_CASE("agent: u = -K y + e on the agent's rows, -k_s y + e on the supervisor
   CHECK(c == Approx(y.dot(task.Q1 * y) + u(ia) * task.R(0, 0) * u(ia)).epsilon(1e-14));
 }
 
-TEST_CASE("agent: observe hands an epoch to the learner and follows an accepted kernel", "[experiment]") {
+TEST_CASE("agent: observe hands an epoch to the learner and follows an accepted kernel",
+          "[experiment]") {
   const StageSpec spec = scl_test::one_mass_stage();
   Environment env(spec, 2, 0);
   LearningAgent agent(spec, env, nullptr, 2, 0);
@@ -54,7 +56,8 @@ TEST_CASE("agent: observe hands an epoch to the learner and follows an accepted 
   }
   CHECK(attempted == 3);
   CHECK(accepted > 0);
-  CHECK(agent.full_gain() == agent::full_gain(agent.task(), agent.learner().K(), agent.supervisor_K()));
+  CHECK(agent.full_gain() ==
+        agent::full_gain(agent.task(), agent.learner().K(), agent.supervisor_K()));
   CHECK_FALSE(agent.learner().H() == agent.initial_H());
 }
 

@@ -21,7 +21,9 @@ constexpr double kGainTolerance = 1e-6;
 class RecordingFilter final : public safety::SafetyFilter {
  public:
   void observe(const Eigen::Ref<const Eigen::VectorXd>&) override {}
-  safety::Decision filter(const safety::StepInput&, Eigen::Ref<Eigen::VectorXd>) override { return {}; }
+  safety::Decision filter(const safety::StepInput&, Eigen::Ref<Eigen::VectorXd>) override {
+    return {};
+  }
   void set_model(const interval::IntervalModel& model) override {
     model_ = model;
     ++models;
@@ -47,8 +49,7 @@ StageSpec identified_stage(bool model_backup) {
 }
 
 // Drives the true plant with random inputs through the hand-off; returns the new models seen.
-int drive(const StageSpec& spec, Environment& env, ModelHandoff& handoff, int steps,
-          std::int64_t* first_model_step) {
+int drive(Environment& env, ModelHandoff& handoff, int steps, std::int64_t* first_model_step) {
   Rng rng(11);
   const Eigen::Index nx = env.x().size() + env.reference().p();
   Eigen::VectorXd y(nx), y_next(nx), u(1);
@@ -62,13 +63,13 @@ int drive(const StageSpec& spec, Environment& env, ModelHandoff& handoff, int st
     CHECK((!s.new_model || s.valid));
     y.swap(y_next);
   }
-  (void)spec;
   return new_models;
 }
 
 }  // namespace
 
-TEST_CASE("identifier hand-off: a known model becomes the filter's interval model", "[experiment]") {
+TEST_CASE("identifier hand-off: a known model becomes the filter's interval model",
+          "[experiment]") {
   const StageSpec spec = identified_stage(false);
   Environment env(spec, 1, 0);
   LearningAgent agent(spec, env, nullptr, 1, 0);
@@ -78,7 +79,7 @@ TEST_CASE("identifier hand-off: a known model becomes the filter's interval mode
   CHECK(handoff.parameter_names().size() == 4 + 2 + 4);  // A 2x2, B 2x1, F 2x2
   CHECK(handoff.parameter_names().front() == "A[0,0]");
   std::int64_t first = -1;
-  const int new_models = drive(spec, env, handoff, 400, &first);
+  const int new_models = drive(env, handoff, 400, &first);
   CHECK(new_models == filter.models);
   CHECK(new_models > 1);
   CHECK(first > 0);
@@ -87,7 +88,8 @@ TEST_CASE("identifier hand-off: a known model becomes the filter's interval mode
   const interval::IntervalModel& im = filter.model_;
   const Eigen::Index n = 2, p = 2;
   CHECK((im.Tc.topLeftCorner(n, n) - env.model().A).cwiseAbs().maxCoeff() < kModelTolerance);
-  CHECK((im.Tc.bottomRightCorner(p, p) - env.reference().F()).cwiseAbs().maxCoeff() < kModelTolerance);
+  CHECK((im.Tc.bottomRightCorner(p, p) - env.reference().F()).cwiseAbs().maxCoeff() <
+        kModelTolerance);
   CHECK(im.Tc.topRightCorner(n, p).isZero(0.0));  // the reference does not see the plant
   CHECK(im.Tc.bottomLeftCorner(p, n).isZero(0.0));
   CHECK((im.Bc.topRows(n) - env.model().B).cwiseAbs().maxCoeff() < kModelTolerance);
@@ -97,7 +99,8 @@ TEST_CASE("identifier hand-off: a known model becomes the filter's interval mode
   CHECK(handoff.interval_model().Tc == im.Tc);
 }
 
-TEST_CASE("identifier hand-off: model_backup offers the certainty-equivalent gain", "[experiment]") {
+TEST_CASE("identifier hand-off: model_backup offers the certainty-equivalent gain",
+          "[experiment]") {
   const StageSpec spec = identified_stage(true);
   Environment env(spec, 1, 0);
   LearningAgent agent(spec, env, nullptr, 1, 0);
@@ -108,14 +111,15 @@ TEST_CASE("identifier hand-off: model_backup offers the certainty-equivalent gai
     solves += begin ? 1 : 0;
   });
   std::int64_t first = -1;
-  const int new_models = drive(spec, env, handoff, 400, &first);
+  const int new_models = drive(env, handoff, 400, &first);
   CHECK(open == 0);
   CHECK(solves == filter.gains + filter.clears);
   CHECK(solves < new_models);  // at most one solve every model_backup_every steps
   CHECK(solves >= (400 - first) / 50);
   REQUIRE(filter.gains > 0);
   REQUIRE(agent.optimum().ok());
-  const Eigen::MatrixXd K_star = agent::full_gain(agent.task(), agent.optimum().K, agent.supervisor_K());
+  const Eigen::MatrixXd K_star =
+      agent::full_gain(agent.task(), agent.optimum().K, agent.supervisor_K());
   CHECK((filter.gain - K_star).norm() / K_star.norm() < kGainTolerance);
 }
 

@@ -87,7 +87,8 @@ TEST_CASE("recorder: a stage's record has the README's HDF5 layout", "[experimen
   shape("safety/mode", static_cast<Eigen::Index>(rec.safety_mode.size()), 1, N, 1);
   shape("safety/sss_lower", rec.sss_lower.rows(), rec.sss_lower.cols(), N, r);
   shape("safety/sss_upper", rec.sss_upper.rows(), rec.sss_upper.cols(), N, r);
-  shape("safety/backup_steps_left", static_cast<Eigen::Index>(rec.backup_steps_left.size()), 1, N, 1);
+  shape("safety/backup_steps_left", static_cast<Eigen::Index>(rec.backup_steps_left.size()), 1, N,
+        1);
   shape("safety/backup_index", static_cast<Eigen::Index>(rec.backup_index.size()), 1, N, 1);
   shape("safety/candidates_tried", static_cast<Eigen::Index>(rec.candidates_tried.size()), 1, N, 1);
   const auto S = rec.sysid_rows;
@@ -110,10 +111,10 @@ TEST_CASE("recorder: a stage's record has the README's HDF5 layout", "[experimen
   }
   CHECK(rec.metrics.updates_accepted + rec.metrics.updates_rejected ==
         static_cast<std::int64_t>(rec.updates.size()));
-  for (const char* attr : {"state_names", "input_names", "reference_names", "agent_input_names",
-                           "kernel_names", "tracking_names", "supervisor_input_names",
-                           "fss_entries_unfiltered", "fss_entries_certified", "first_model_time",
-                           "sysid_coverage"})
+  for (const char* attr :
+       {"state_names", "input_names", "reference_names", "agent_input_names", "kernel_names",
+        "tracking_names", "supervisor_input_names", "fss_entries_unfiltered",
+        "fss_entries_certified", "first_model_time", "sysid_coverage"})
     documented(attr);
   CHECK(rec.restricted_names == std::vector<std::string>{"m3.x"});
   CHECK(rec.tracking_names == std::vector<std::string>{"m3.x-ref"});
@@ -125,7 +126,8 @@ TEST_CASE("recorder: a stage's record has the README's HDF5 layout", "[experimen
   CHECK(rec.safety_mode[first_model_step + 1] >= 0);
 }
 
-TEST_CASE("recorder: FSS steps are counted before a model, with the filter and after a certificate", "[experiment]") {
+TEST_CASE("recorder: FSS steps are counted before a model, with the filter and after a certificate",
+          "[experiment]") {
   StageSpec spec = safe_stage();
   spec.initial_state = {{{"m3.x"}, 0.6, 0.6}};  // beyond the fatal bound 0.5
   Parts parts(spec);
@@ -143,7 +145,8 @@ TEST_CASE("recorder: FSS steps are counted before a model, with the filter and a
   rec.step(2, 0.02, 0, env, y, u, 1.0, d);
   d.mode = safety::Mode::kBackup;  // after a certificate
   rec.step(3, 0.03, 0, env, y, u, 1.0, d);
-  const StageRecord out = rec.finish(4, parts.agent, parts.handoff, std::chrono::steady_clock::now());
+  const StageRecord out =
+      rec.finish(4, parts.agent, parts.handoff, std::chrono::steady_clock::now());
   CHECK(out.steps == 4);
   CHECK(out.metrics.fss_entries == 4);
   CHECK(out.metrics.fss_entries_unfiltered == 1);

@@ -105,6 +105,21 @@ TEST_CASE("contract: every filter returns inputs within the bounds", "[safety]")
   }
 }
 
+TEST_CASE("contract: the model gain and the safe set through the SafetyFilter interface", "[safety]") {
+  PassThrough pass;
+  const SafetyFilter& pass_base = pass;
+  CHECK(pass_base.sss() == nullptr);  // keeps no safe set
+  pass.set_model_gain(stabilising_gain());  // ignored
+  pass.clear_model_gain();
+  Sherpa sherpa(params(), 1);
+  SafetyFilter& base = sherpa;
+  CHECK(base.sss() == &sherpa.safe_set());
+  base.set_model_gain(stabilising_gain());
+  CHECK(sherpa.has_model_gain());
+  base.clear_model_gain();
+  CHECK_FALSE(sherpa.has_model_gain());
+}
+
 TEST_CASE("an adversarial agent never reaches the FSS through SHERPA (exact model)", "[safety]") {
   // SHERPA's ergodicity argument is approximate: a backup ends within δ of a visited state, and
   // that state was survivable. δ must be small against the braking distance for the argument to
