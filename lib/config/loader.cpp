@@ -4,6 +4,8 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -26,6 +28,8 @@ constexpr double kMaxRecordedNumbers = 2e9;
 constexpr Eigen::Index kMaxKernelDimension = 64;
 constexpr std::int64_t kMaxTones = 10000;
 constexpr std::int64_t kMaxEpisodes = 1000000000;
+constexpr std::size_t kMaxConfigBytes = std::size_t{1} << 20;
+constexpr double kMaxSysidSampleFactor = 1e9;  // sysid::IdentifierOptions::is_valid's bound
 
 /// Names of a stage's signals, for the rules that refer to them.
 struct Signals {
@@ -237,7 +241,16 @@ void read_agent(const Field& f, StageSpec* s, Signals* sig) {
     if (!(x >= 1.0)) v.fail("expected a number >= 1, got " + v.node->scalar);
     return x;
   };
-  if (auto v = m.get("sample_factor")) s->learner.sample_factor = at_least_one(*v);
+  if (auto v = m.get("sample_factor")) {
+    s->learner.sample_factor = at_least_one(*v);
+    // The learner allocates one regressor row per sample of an epoch: bound it like the steps.
+    const double d = static_cast<double>(sig->states.size() + sig->references.size() +
+                                         sig->agent_inputs.size());
+    const double rows = s->learner.sample_factor * (d * (d + 1) / 2 + 1);
+    if (!(rows <= kMaxStepsPerStage))
+      v->fail("expected a number with sample_factor x (d(d+1)/2 + 1) <= 1e8 (epoch samples, d = " +
+              format_number(d) + "), got " + v->node->scalar);
+  }
   if (auto v = m.get("max_condition")) s->learner.max_condition = at_least_one(*v);
   if (auto v = m.get("constant_feature")) s->learner.constant_feature = read_bool(*v);
   if (auto v = m.get("learning")) s->learner.learning = read_bool(*v);
@@ -426,7 +439,8 @@ experiment::SysidSpec read_sysid(const Field& f, const Signals& sig) {
   }
   if (auto v = m.get("sample_factor")) {
     o.sample_factor = read_number(*v, Sign::kPositive);
-    if (!(o.sample_factor >= 1.0)) v->fail("expected a number >= 1, got " + format_number(o.sample_factor));
+    if (!(o.sample_factor >= 1.0 && o.sample_factor <= kMaxSysidSampleFactor))
+      v->fail("expected a number in [1, 1e9], got " + format_number(o.sample_factor));
   }
   if (auto v = m.get("bound"))
     o.bound = read_choice(*v, {"uniform", "normal"}) == 0 ? sysid::BoundType::kUniform : sysid::BoundType::kNormal;
@@ -578,13 +592,40 @@ double read_stage(const Field& f, std::size_t index, StageSpec* s) {
   return steps * static_cast<double>(2 * n + p + 2 * mi + 2);
 }
 
+/// Why `name` cannot name results (results/<name>/, <name>-seed<N>.h5, a summary.csv cell), or
+/// "": letters, digits, '_', '.', '-' and '/' between non-empty segments other than "." and "..".
+std::string config_name_problem(const std::string& name) {
+  const std::string rule =
+      "expected a config name of letters, digits, _ . - and / (no leading /, no empty, . or .. "
+      "segment), got \"" + name + "\"";
+  if (name.size() > 200) return "expected a config name of at most 200 characters";
+  for (char c : name)
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '.' || c == '-' || c == '/'))
+      return rule;
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t slash = name.find('/', start);
+    const std::string segment = name.substr(start, slash == std::string::npos ? std::string::npos : slash - start);
+    if (segment.empty() || segment == "." || segment == "..") return rule;
+    if (slash == std::string::npos) break;
+    start = slash + 1;
+  }
+  return {};
+}
+
 experiment::RunSpec read_run(const Node& root, const std::string& source) {
   const MapField m(Field{&root, ""}, {"name", "description", "seed", "defaults", "stages"});
   experiment::RunSpec spec;
   spec.source = source;
   spec.name = std::filesystem::path(source).stem().string();
   if (spec.name.empty()) spec.name = "config";
-  if (auto v = m.get("name")) spec.name = read_name(*v);
+  if (auto v = m.get("name")) {
+    spec.name = read_name(*v);
+    if (const std::string why = config_name_problem(spec.name); !why.empty()) v->fail(why);
+  } else if (const std::string why = config_name_problem(spec.name); !why.empty()) {
+    throw InputError(source + ": the config name comes from the file name: " + why +
+                     "; give the config a `name:`");
+  }
   if (auto v = m.get("description")) read_string(*v);
   if (auto v = m.get("seed"))
     spec.seed = static_cast<std::uint64_t>(read_integer(*v, 0, INT64_MAX));
@@ -613,6 +654,8 @@ experiment::RunSpec read_run(const Node& root, const std::string& source) {
 
 experiment::RunSpec load_string(const std::string& yaml, const std::string& source_name,
                                 const std::vector<std::string>& overrides) {
+  if (yaml.size() > kMaxConfigBytes)
+    throw InputError(source_name + ": config larger than the limit of 1 MiB (1048576 bytes)");
   Node root = parse_document(yaml, source_name);
   for (const auto& o : overrides) apply_override(root, o);
   experiment::RunSpec spec = read_run(root, source_name);
@@ -627,14 +670,19 @@ experiment::RunSpec load_file(const std::string& path, const std::vector<std::st
   std::FILE* file = std::fopen(path.c_str(), "rb");
   if (file == nullptr)
     throw InputError(path + ": cannot open config file: " + std::strerror(errno));
+  // At most the limit plus one byte is read: /dev/zero or a huge file is refused at once.
   std::string text;
   char buffer[1 << 16];
   std::size_t got = 0;
-  while ((got = std::fread(buffer, 1, sizeof buffer, file)) > 0) text.append(buffer, got);
+  while (text.size() <= kMaxConfigBytes &&
+         (got = std::fread(buffer, 1, std::min(sizeof buffer, kMaxConfigBytes + 1 - text.size()), file)) > 0)
+    text.append(buffer, got);
   const bool failed = std::ferror(file) != 0;
   const int err = errno;
   std::fclose(file);
   if (failed) throw InputError(path + ": cannot read config file: " + std::strerror(err));
+  if (text.size() > kMaxConfigBytes)
+    throw InputError(path + ": config file larger than the limit of 1 MiB (1048576 bytes)");
   return load_string(text, path, overrides);
 }
 
