@@ -1,5 +1,7 @@
 #include "io/hdf5_handle.hpp"
 
+#include "common/sha256.hpp"
+
 #include <vector>
 
 namespace scl::io::detail {
@@ -45,5 +47,24 @@ SilenceErrors::SilenceErrors() {
 }
 
 SilenceErrors::~SilenceErrors() { H5Eset_auto2(H5E_DEFAULT, old_func_, old_data_); }
+
+std::string dataset_digest(const hsize_t* dims, std::size_t rank, const void* data, std::size_t bytes) {
+  Sha256 h;
+  const auto put = [&](std::uint64_t v) {
+    unsigned char le[8];
+    for (int i = 0; i < 8; ++i) le[i] = static_cast<unsigned char>(v >> (8 * i));
+    h.update(le, 8);
+  };
+  put(rank);
+  for (std::size_t i = 0; i < rank; ++i) put(dims[i]);
+  if (bytes > 0) h.update(data, bytes);
+  return h.hex();
+}
+
+std::string combine_digests(const std::map<std::string, std::string>& digests) {
+  Sha256 h;
+  for (const auto& [path, digest] : digests) h.update(path + " " + digest + "\n");
+  return h.hex();
+}
 
 }  // namespace scl::io::detail

@@ -3,6 +3,7 @@
 // into exception messages. Not part of the public API (includes hdf5.h).
 #include <hdf5.h>
 
+#include <map>
 #include <mutex>
 #include <stdexcept>
 #include <string>
@@ -88,5 +89,12 @@ class SilenceErrors {
   H5E_auto2_t old_func_{nullptr};
   void* old_data_{nullptr};
 };
+
+/// SHA-256 of one dataset: its rank, its extents (8 bytes each, little-endian) and its raw bytes
+/// in memory order (the file's little-endian types on the hosts scl supports).
+std::string dataset_digest(const hsize_t* dims, std::size_t rank, const void* data, std::size_t bytes);
+
+/// data_sha256: SHA-256 of "<path> <dataset digest>\n" for every dataset, in path order.
+std::string combine_digests(const std::map<std::string, std::string>& digests);
 
 }  // namespace scl::io::detail

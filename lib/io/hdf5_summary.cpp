@@ -7,6 +7,7 @@
 #include <cerrno>
 #include <cstdint>
 #include <cstring>
+#include <map>
 #include <new>
 #include <system_error>
 #include <vector>
@@ -310,6 +311,10 @@ RunSummary read_file(const std::string& file_path) {
   summary.seed = read_unsigned(root.get(), "/", "seed");
   summary.config_name = read_string(root.get(), "/", "config_name");
   summary.complete = read_integer(root.get(), "/", "complete") != 0;
+  if (H5Aexists(root.get(), "config_sha256") > 0)
+    summary.config_sha256 = read_string(root.get(), "/", "config_sha256");
+  if (H5Aexists(root.get(), "data_sha256") > 0)
+    summary.data_sha256 = read_string(root.get(), "/", "data_sha256");
   const long long count = read_integer(root.get(), "/", "stage_count");
   if (count < 0) throw Hdf5Error(fmt::format("/: stage_count is {}, expected >= 0", count));
 
@@ -335,7 +340,72 @@ RunSummary read_file(const std::string& file_path) {
   return summary;
 }
 
+herr_t collect_link(hid_t /*group*/, const char* name, const H5L_info_t* info, void* data) {
+  if (info->type == H5L_TYPE_HARD) static_cast<std::vector<std::string>*>(data)->push_back(name);
+  return 0;
+}
+
+/// "" if the datasets' digest equals data_sha256, else why not.
+std::string verify_file(const std::string& file_path) {
+  Handle fapl = checked(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "create file access property list");
+  check(H5Pset_driver(fapl.get(), checked_driver(), nullptr), "set the checked file driver");
+  check(H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG), "set file close degree");
+  Handle file =
+      checked(H5Fopen(file_path.c_str(), H5F_ACC_RDONLY, fapl.get()), H5Fclose, "open file");
+  Handle root = checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group");
+  if (H5Aexists(root.get(), "data_sha256") <= 0)
+    return "no data_sha256 attribute (a file written before integrity digests)";
+  const std::string expected = read_string(root.get(), "/", "data_sha256");
+  struct stat st {};
+  if (::stat(file_path.c_str(), &st) != 0) detail::fail(file_path + ": stat");
+  const auto file_bytes = static_cast<std::uint64_t>(st.st_size);
+  std::vector<std::string> names;
+  check(H5Lvisit(root.get(), H5_INDEX_NAME, H5_ITER_INC, collect_link, &names), "list objects");
+  std::map<std::string, std::string> digests;
+  std::vector<unsigned char> buffer;
+  for (const std::string& name : names) {
+    const std::string path = "/" + name;
+    Handle object = checked(H5Oopen(root.get(), name.c_str(), H5P_DEFAULT), H5Oclose, path + ": open");
+    if (H5Iget_type(object.get()) != H5I_DATASET) continue;
+    Handle space = checked(H5Dget_space(object.get()), H5Sclose, path + ": dataspace");
+    const int rank = H5Sget_simple_extent_ndims(space.get());
+    if (rank < 0 || rank > H5S_MAX_RANK) detail::fail(path + ": dataspace rank");
+    std::vector<hsize_t> dims(static_cast<std::size_t>(rank));
+    if (H5Sget_simple_extent_dims(space.get(), dims.data(), nullptr) < 0) detail::fail(path + ": extents");
+    Handle type = checked(H5Dget_type(object.get()), H5Tclose, path + ": type");
+    const H5T_class_t type_class = H5Tget_class(type.get());
+    if (type_class != H5T_INTEGER && type_class != H5T_FLOAT)
+      return path + ": not a numeric dataset (scl writes numbers only)";
+    Handle native = checked(H5Tget_native_type(type.get(), H5T_DIR_DEFAULT), H5Tclose, path + ": type");
+    std::uint64_t count = 1;
+    for (hsize_t d : dims) count = d == 0 ? 0 : (count > UINT64_MAX / d ? UINT64_MAX : count * d);
+    const std::size_t size = H5Tget_size(native.get());
+    // Datasets are contiguous and uncompressed: a damaged extent larger than the file is
+    // reported, not allocated.
+    if (count > file_bytes / std::max<std::size_t>(1, size))
+      return fmt::format("{}: {} elements do not fit in a file of {} bytes", path, count, file_bytes);
+    buffer.resize(static_cast<std::size_t>(count) * size);
+    if (count > 0)
+      check(H5Dread(object.get(), native.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()),
+            path + ": read dataset");
+    digests[path] = detail::dataset_digest(dims.data(), dims.size(), buffer.data(), buffer.size());
+  }
+  if (detail::combine_digests(digests) != expected)
+    return "data_sha256 mismatch: the datasets were modified or damaged";
+  return {};
+}
+
 }  // namespace
+
+std::string verify_result(const std::string& path) {
+  try {
+    const std::lock_guard<std::mutex> lock(detail::library_mutex());
+    const detail::SilenceErrors silence;
+    return verify_file(path);
+  } catch (const std::exception& e) {  // Hdf5Error, bad_alloc
+    return fmt::format("not a readable scl result: {}", e.what());
+  }
+}
 
 RunSummary read_summary(const std::string& path) {
   try {

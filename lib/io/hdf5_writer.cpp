@@ -10,9 +10,11 @@
 #include <filesystem>
 #include <initializer_list>
 #include <limits>
+#include <map>
 #include <system_error>
 
 #include "common/error.hpp"
+#include "common/sha256.hpp"
 #include "io/atomic_file.hpp"
 #include "io/hdf5_handle.hpp"
 
@@ -74,6 +76,8 @@ class Writer {
                          H5Dclose, path + ": create dataset");
     hsize_t count = 1;
     for (hsize_t d : dims) count *= d;
+    digests_[path] = detail::dataset_digest(dims.begin(), dims.size(), data,
+                                            count * H5Tget_size(mem_type));
     if (count > 0) {
       check(H5Dwrite(set.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data),
             path + ": write dataset");
@@ -104,6 +108,9 @@ class Writer {
     check(H5Awrite(attr.get(), mem_type, value), what);
     check(attr.close(), what);
   }
+
+  /// data_sha256: the digest of every dataset written so far (detail::combine_digests).
+  std::string data_digest() const { return detail::combine_digests(digests_); }
 
   void attr(const Group& g, const char* name, int value) const {
     scalar_attr(g.id(), g.path, name, H5T_STD_I32LE, H5T_NATIVE_INT, &value);
@@ -144,6 +151,7 @@ class Writer {
   Handle dcpl_;
   Handle gcpl_;
   Handle string_;
+  mutable std::map<std::string, std::string> digests_;  ///< dataset path -> its digest
 };
 
 /// strerror text, thread-safe (the sweep writes from several threads).
@@ -408,6 +416,10 @@ std::vector<unsigned char> build_file(const RunRecord& run, const std::string& n
     w.attr(root, "stage_count", static_cast<int>(run.stages.size()));
     const Group stages = w.group(root, "stages");
     for (std::size_t i = 0; i < run.stages.size(); ++i) write_stage(w, stages, i, run.stages[i]);
+    // Provenance and integrity (read_summary, verify_result): what made the run, and a digest
+    // of every dataset's shape and bytes.
+    w.attr(root, "config_sha256", Sha256::of(run.config_yaml));
+    w.attr(root, "data_sha256", w.data_digest());
   }
   return take_image(file);
 }
@@ -447,7 +459,24 @@ std::vector<unsigned char> build_summary_file(const std::vector<SummaryRow>& row
     w.dataset(root, "interventions", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, interventions.data());
     w.dataset(root, "fss_unfiltered", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, fss_unfiltered.data());
     w.dataset(root, "fss_certified", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, fss_certified.data());
-    w.attr(root, "config_per_row", config);
+    // One variable-length string per row, as a dataset: an attribute holds at most 64 KiB (16
+    // bytes per string here), which ended summary.h5 at 4096 rows.
+    {
+      std::vector<const char*> texts;
+      texts.reserve(config.size());
+      for (const std::string& c : config) texts.push_back(c.c_str());
+      Handle string_type = checked(H5Tcopy(H5T_C_S1), H5Tclose, "/config: string type");
+      check(H5Tset_size(string_type.get(), H5T_VARIABLE), "/config: string type");
+      check(H5Tset_cset(string_type.get(), H5T_CSET_UTF8), "/config: string type");
+      Handle space = checked(H5Screate_simple(1, &n, nullptr), H5Sclose, "/config: create dataspace");
+      Handle set = checked(H5Dcreate2(root.id(), "config", string_type.get(), space.get(), H5P_DEFAULT,
+                                      H5P_DEFAULT, H5P_DEFAULT),
+                           H5Dclose, "/config: create dataset");
+      if (n > 0)
+        check(H5Dwrite(set.get(), string_type.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, texts.data()),
+              "/config: write dataset");
+      check(set.close(), "/config: close dataset");
+    }
   }
   return take_image(file);
 }

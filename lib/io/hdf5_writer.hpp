@@ -19,7 +19,8 @@ namespace scl::io {
 /// untouched); libhdf5 never sees the I/O error, which 1.10 cannot recover from (see the .cpp).
 ///
 /// Layout. Root attributes: `scl_version`, `seed` (uint64), `config` (resolved YAML),
-/// `config_name`, `complete` (int 0/1), `stage_count` (int). Group `/stages/<i>` with attributes
+/// `config_name`, `complete` (int 0/1), `stage_count` (int), `config_sha256` (SHA-256 of `config`,
+/// hex) and `data_sha256` (SHA-256 over every dataset's path, shape and bytes; verify_result). Group `/stages/<i>` with attributes
 /// `name`, the name lists (`state_names`, `input_names`, `reference_names`, `agent_input_names`,
 /// `kernel_names`, `tracking_names`, `supervisor_input_names`; variable-length string arrays),
 /// `dt`, `seed` (uint64), `steps` (int64) and the StageMetrics fields (bools as int 0/1, counts as
@@ -63,6 +64,8 @@ struct RunSummary {
   std::uint64_t seed{0};
   std::string config_name;
   bool complete{false};
+  std::string config_sha256;  ///< SHA-256 of the resolved config (`config`); "" in older files
+  std::string data_sha256;    ///< digest of every dataset (see verify_result); "" in older files
   std::vector<StageSummary> stages;
 };
 
@@ -72,8 +75,14 @@ struct RunSummary {
 ///   lacks a required group or attribute (or one has the wrong type or shape).
 RunSummary read_summary(const std::string& path);
 
-/// summary.h5: one dataset per summary column (config names as the attribute
-/// `config_per_row`); written atomically. @throws RunError.
+/// Checks a result file's integrity: reads every dataset and compares the digest of their shapes
+/// and bytes with the root attribute `data_sha256` written by write_hdf5. Returns "" when they
+/// agree, else why not ("no data_sha256 attribute (written before scl 0.x)", "data_sha256
+/// mismatch: the datasets were modified", an HDF5 error). Never throws for a bad file.
+std::string verify_result(const std::string& path);
+
+/// summary.h5: one dataset per summary column (config names as the variable-length string
+/// dataset `config`); written atomically. @throws RunError.
 void write_summary_hdf5(const std::vector<SummaryRow>& rows, const std::string& path);
 
 }  // namespace scl::io

@@ -1,6 +1,8 @@
 #include "io/summary_table.hpp"
 
 #include <fmt/format.h>
+
+#include <charconv>
 #include <fstream>
 #include <iterator>
 #include <sstream>
@@ -33,26 +35,56 @@ std::vector<SummaryRow> read_summary_csv(const std::string& path) {
     for (std::string cell; std::getline(ss, cell, ',');) f.push_back(cell);
     if (f.size() != 7 && f.size() != 9 && f.size() != 11)
       throw InputError(fmt::format("{}:{}: expected 7, 9 or 11 columns, got {}", path, number, f.size()));
-    try {
-      SummaryRow r;
-      std::size_t used = 0;
-      r.seed = std::stoull(f[0], &used);
-      r.stage = std::stoi(f[1]);
-      r.stabilising = std::stoi(f[2]) != 0;
-      r.gain_error = std::stod(f[3]);
-      r.fss_entries = std::stoll(f[4]);
-      r.tracking_rmse = std::stod(f[5]);
-      r.wall_seconds = std::stod(f[6]);
-      if (f.size() >= 9) r.interventions = std::stoll(f[7]);
-      if (f.size() == 11) {
-        r.fss_unfiltered = std::stoll(f[8]);
-        r.fss_certified = std::stoll(f[9]);
-      }
-      if (f.size() >= 9) r.config = f.back();
-      rows.push_back(r);
-    } catch (const std::exception&) {
-      throw InputError(fmt::format("{}:{}: expected numbers in the first columns, got \"{}\"", path, number, line));
+    // Every cell whole: "1x" or "0.01abc" is an error, not 1 or 0.01; counts are >= 0.
+    const auto bad = [&](std::size_t column, const char* expected) {
+      static const char* kNames[] = {"seed",          "stage",          "stabilising",
+                                     "gain_error",    "fss_entries",    "tracking_rmse",
+                                     "wall_seconds",  "interventions",  "fss_unfiltered",
+                                     "fss_certified", "config"};
+      const std::size_t named = f.size() == 9 && column == 8 ? 10 : column;
+      return InputError(fmt::format("{}:{}: column {} ({}): expected {}, got \"{}\"", path, number,
+                                    column + 1, kNames[named], expected, f[column]));
+    };
+    const auto count = [&](std::size_t column) {
+      std::int64_t v = 0;
+      const std::string& c = f[column];
+      const auto [end, ec] = std::from_chars(c.data(), c.data() + c.size(), v);
+      if (c.empty() || ec != std::errc() || end != c.data() + c.size() || v < 0)
+        throw bad(column, "an integer >= 0");
+      return v;
+    };
+    const auto real = [&](std::size_t column) {
+      double v = 0.0;
+      const std::string& c = f[column];
+      const auto [end, ec] = std::from_chars(c.data(), c.data() + c.size(), v);
+      if (c.empty() || ec != std::errc() || end != c.data() + c.size()) throw bad(column, "a number");
+      return v;
+    };
+    SummaryRow r;
+    {
+      const std::string& c = f[0];
+      const auto [end, ec] = std::from_chars(c.data(), c.data() + c.size(), r.seed);
+      if (c.empty() || ec != std::errc() || end != c.data() + c.size()) throw bad(0, "an integer >= 0");
     }
+    const std::int64_t stage = count(1);
+    if (stage > 1000000) throw bad(1, "a stage index <= 1000000");
+    r.stage = static_cast<int>(stage);
+    if (f[2] != "0" && f[2] != "1") throw bad(2, "0 or 1");
+    r.stabilising = f[2] == "1";
+    r.gain_error = real(3);
+    r.fss_entries = count(4);
+    r.tracking_rmse = real(5);
+    r.wall_seconds = real(6);
+    if (f.size() >= 9) r.interventions = count(7);
+    if (f.size() == 11) {
+      r.fss_unfiltered = count(8);
+      r.fss_certified = count(9);
+    }
+    if (f.size() >= 9) {
+      r.config = f.back();
+      if (r.config.empty()) throw bad(f.size() - 1, "a config name");
+    }
+    rows.push_back(r);
   }
   return rows;
 }

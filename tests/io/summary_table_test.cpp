@@ -1,7 +1,9 @@
 #include "io/summary_table.hpp"
 
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <cstdio>
+#include <vector>
 #include <filesystem>
 #include <fstream>
 
@@ -73,5 +75,31 @@ TEST_CASE("summary.csv of earlier versions (7 and 9 columns) is read; other widt
     f << io::kSummaryHeader << "\n1,0,1,0.5,0,0.1,0.2,4,1,flat\n";
   }
   CHECK_THROWS_AS(io::read_summary_csv(path), InputError);
+  std::remove(path.c_str());
+}
+
+TEST_CASE("summary.csv cells must be whole numbers; counts are >= 0", "[io]") {
+  const std::string header = std::string(io::kSummaryHeader) + "\n";
+  const std::vector<std::pair<std::string, std::string>> bad = {
+      {"1x,0,1,0.01,0,0.1,0.5,0,0,0,c", ":2: column 1 (seed): expected an integer >= 0, got \"1x\""},
+      {"1,0,1,0.01abc,0,0.1,0.5,0,0,0,c", ":2: column 4 (gain_error): expected a number, got \"0.01abc\""},
+      {"1,0,1,0.01,-1,0.1,0.5,0,0,0,c", ":2: column 5 (fss_entries): expected an integer >= 0, got \"-1\""},
+      {"1,-1,1,0.01,0,0.1,0.5,0,0,0,c", ":2: column 2 (stage)"},
+      {"1,0,1,0.01,0,0.1,0.5,0,0,-2,c", ":2: column 10 (fss_certified)"},
+      {"1,0,1,0.01,0,0.1,0.5,3,c", ""},  // the nine-column form is still read
+  };
+  const std::string path = temp_path("garbage.csv");
+  for (const auto& [line, expect] : bad) {
+    INFO(line);
+    std::ofstream(path) << header << line << "\n";
+    if (expect.empty()) {
+      CHECK(io::read_summary_csv(path).size() == 1);
+      continue;
+    }
+    CHECK_THROWS_WITH(io::read_summary_csv(path), Catch::Matchers::Contains(path + expect));
+  }
+  std::ofstream(path) << header << "1,0,1,inf,0,nan,0.5,0,0,0,c\n";
+  const auto rows = io::read_summary_csv(path);
+  CHECK(std::isinf(rows.at(0).gain_error));
   std::remove(path.c_str());
 }
