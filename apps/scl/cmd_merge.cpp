@@ -36,11 +36,27 @@ void add_merge_command(CLI::App& app, Globals& globals) {
   cmd->callback([inputs, out, &globals]() {
     namespace fs = std::filesystem;
     std::map<std::tuple<std::string, std::uint64_t, int>, io::SummaryRow> rows;
-    std::size_t read = 0;
+    std::size_t read = 0, verified = 0, unverified = 0;
     for (const auto& in : *inputs) {
       const fs::path p = fs::is_directory(in) ? fs::path(in) / "summary.csv" : fs::path(in);
       for (const auto& r : io::read_summary_csv(p.string())) {
         ++read;
+        // The run's result file next to a shard's summary.csv, when there: its datasets must
+        // match their digest (a damaged result is not merged silently).
+        if (fs::is_directory(in) && r.stage == 0) {
+          const fs::path file = fs::path(in) / fmt::format("{}-seed{}.h5", r.config, r.seed);
+          std::error_code ec;
+          if (fs::is_regular_file(file, ec)) {
+            const std::string why = io::verify_result(file.string());
+            if (why.rfind("no data_sha256", 0) == 0) {
+              ++unverified;
+            } else if (!why.empty()) {
+              throw InputError(fmt::format("{}: {} (rerun it: scl sweep --resume)", file.string(), why));
+            } else {
+              ++verified;
+            }
+          }
+        }
         const auto key = std::make_tuple(r.config, r.seed, r.stage);
         const auto [it, inserted] = rows.emplace(key, r);
         if (!inserted && !same_outcome(it->second, r))
@@ -50,12 +66,26 @@ void add_merge_command(CLI::App& app, Globals& globals) {
     }
     std::vector<io::SummaryRow> table;
     for (const auto& [key, r] : rows) table.push_back(r);
-    io::ensure_writable((fs::path(*out) / "summary.csv").string());
-    io::write_summary_csv(table, (fs::path(*out) / "summary.csv").string());
-    io::write_summary_hdf5(table, (fs::path(*out) / "summary.h5").string());
+    const std::string csv = (fs::path(*out) / "summary.csv").string();
+    const std::string h5 = (fs::path(*out) / "summary.h5").string();
+    check_output_file(csv, "");
+    check_output_file(h5, "");
+    io::ensure_writable(csv);
+    // Both or neither: summary.h5 first (libhdf5 can fail building it), then summary.csv; if
+    // that fails the new summary.h5 goes too.
+    io::write_summary_hdf5(table, h5);
+    try {
+      io::write_summary_csv(table, csv);
+    } catch (...) {
+      std::error_code ec;
+      fs::remove(h5, ec);
+      throw;
+    }
     if (!globals.quiet)
-      eprint("scl merge: {} rows read, {} unique (config, seed, stage); wrote {}/summary.csv and summary.h5\n",
-                 read, table.size(), *out);
+      eprint("scl merge: {} rows read, {} unique (config, seed, stage), {} result files verified{}; wrote "
+             "{}/summary.csv and summary.h5\n",
+             read, table.size(), verified,
+             unverified > 0 ? fmt::format(" ({} without a digest)", unverified) : std::string(), *out);
     globals.exit_code = kOk;
   });
 }

@@ -4,7 +4,10 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include <signal.h>
 #include <unistd.h>
+
+#include <cerrno>
 
 #include <atomic>
 #include <chrono>
@@ -18,7 +21,9 @@
 #include "commands.hpp"
 #include "common.hpp"
 #include "common/error.hpp"
+#include "common/sha256.hpp"
 #include "config/loader.hpp"
+#include "experiment/memory_estimate.hpp"
 #include "experiment/run.hpp"
 #include "io/hdf5_writer.hpp"
 #include "scl/version.hpp"
@@ -27,12 +32,15 @@ namespace scl::app {
 
 namespace {
 
+constexpr int kMaxJobs = 256;
+
 struct SweepArgs {
   std::string config;
   int runs{0};
   std::uint64_t first_seed{1};
-  int jobs{0};
+  std::optional<int> jobs;
   std::string out;
+  std::string max_memory;
   std::vector<std::string> sets;
   std::string shard;  ///< "i/n": this process runs share i (0-based) of n
   bool resume{false};
@@ -122,6 +130,30 @@ std::pair<int, int> parse_shard(const std::string& s) {
   return {i, n};
 }
 
+/// Removes "<name>.h5.tmp.<pid>" files in `dir` left by a process that no longer exists (kill -9
+/// during a write); a live writer's temporary is left alone. Returns how many were removed.
+int remove_stale_temporaries(const std::filesystem::path& dir) {
+  namespace fs = std::filesystem;
+  int removed = 0;
+  std::error_code ec;
+  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    const auto at = name.rfind(".tmp.");
+    if (at == std::string::npos || !it->is_regular_file(ec) || it->is_symlink(ec)) continue;
+    const std::string base = name.substr(0, at), pid_text = name.substr(at + 5);
+    const bool ours = (base.size() > 3 && base.compare(base.size() - 3, 3, ".h5") == 0) || base == "summary.csv";
+    if (!ours || pid_text.empty() || pid_text.size() > 9 ||
+        pid_text.find_first_not_of("0123456789") != std::string::npos)
+      continue;
+    const auto pid = static_cast<pid_t>(std::stol(pid_text));
+    if (pid <= 0 || (::kill(pid, 0) != 0 && errno == ESRCH)) {
+      std::error_code rm;
+      if (fs::remove(it->path(), rm)) ++removed;
+    }
+  }
+  return removed;
+}
+
 struct RunRow {
   std::uint64_t seed{0};
   bool ok{false};
@@ -132,14 +164,37 @@ struct RunRow {
 int sweep_command(const SweepArgs& args, const Globals& globals) {
   spdlog::set_level(globals.quiet ? spdlog::level::err : spdlog::level::warn);
   if (args.runs < 1) throw InputError("--runs: expected a positive number of runs");
+  if (args.jobs && (*args.jobs < 1 || *args.jobs > kMaxJobs))
+    throw InputError(fmt::format("--jobs: expected a number from 1 to {}, got {}", kMaxJobs, *args.jobs));
+  constexpr auto kMaxSeed = static_cast<std::uint64_t>(INT64_MAX);  // what a resolved config holds
+  if (args.first_seed > kMaxSeed || static_cast<std::uint64_t>(args.runs - 1) > kMaxSeed - args.first_seed)
+    throw InputError(fmt::format("--first-seed: seeds {} .. {} + {} exceed the largest seed 9223372036854775807",
+                                 args.first_seed, args.first_seed, args.runs - 1));
   const experiment::RunSpec base = load_spec(args.config, args.sets, std::nullopt);
   if (!args.emit_slurm.empty())
     return emit_slurm(args, std::filesystem::canonical("/proc/self/exe").string());
   const std::filesystem::path dir(args.out);
   io::ensure_writable((dir / "summary.csv").string());
   const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
-  const int jobs = std::max(1, std::min(args.jobs > 0 ? args.jobs : static_cast<int>(hw), std::max(1, args.runs)));
+  int jobs = std::max(1, std::min(args.jobs ? *args.jobs : static_cast<int>(hw), args.runs));
+  // Memory: one process, `jobs` runs at a time. A run that cannot fit alone is refused; a sweep
+  // whose parallel runs cannot fit runs fewer at a time.
+  const std::uint64_t limit = memory_limit(args.max_memory);
+  check_memory(base, limit);
+  const std::uint64_t per_run = std::max<std::uint64_t>(1, experiment::estimate_run_memory_without_baseline(base)) +
+                                 (address_space_limited() ? kThreadAddressSpace : 0);
+  const std::uint64_t fit = (limit - std::min(limit, experiment::kBaselineBytes)) / per_run;
+  if (fit < static_cast<std::uint64_t>(jobs)) {
+    eprint("scl sweep: {} parallel runs of an estimated {} each exceed the memory limit of {}; running {} at a time\n",
+           jobs, experiment::format_bytes(per_run), experiment::format_bytes(limit), fit);
+    jobs = static_cast<int>(std::max<std::uint64_t>(1, fit));
+  }
 
+  if (args.resume) {
+    const int stale = remove_stale_temporaries(dir);
+    if (stale > 0 && !globals.quiet)
+      eprint("scl sweep: removed {} temporary file(s) of interrupted writers in {}\n", stale, dir.string());
+  }
   install_signal_handlers();
   // This shard's seeds: a contiguous block of the runs.
   int first = 0, last = args.runs;
@@ -149,6 +204,14 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
     last = static_cast<int>(static_cast<long long>(args.runs) * (i + 1) / n);
   }
   const int count = last - first;
+  // Every path this sweep will write, checked before any work.
+  check_output_file((dir / "summary.csv").string(), base.source);
+  for (int i = 0; i < count; ++i) {
+    const auto seed = args.first_seed + static_cast<std::uint64_t>(first + i);
+    const auto file = dir / fmt::format("{}-seed{}.h5", base.name, seed);
+    check_output_file(file.string(), base.source);
+    if (i == 0) io::ensure_writable(file.string());  // a name with '/' has its own directory
+  }
   std::vector<RunRow> rows(static_cast<std::size_t>(count));
   std::atomic<int> next{0};
   std::atomic<int> done_count{0}, resumed{0}, failed_count{0};
@@ -161,10 +224,20 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
       row.seed = args.first_seed + static_cast<std::uint64_t>(first + i);
       const auto file = dir / fmt::format("{}-seed{}.h5", base.name, row.seed);
       std::error_code exists_error;
+      experiment::RunSpec spec = base;
+      spec.seed = row.seed;
+      spec.resolved_yaml = config::to_yaml(spec);
       if (args.resume && std::filesystem::exists(file, exists_error)) {
+        // Reused only if complete, made by this very config (provenance) and undamaged.
+        std::string why;
         try {
           const io::RunSummary done = io::read_summary(file.string());
-          if (done.complete && done.seed == row.seed) {
+          if (!done.complete) why = "incomplete";
+          else if (done.seed != row.seed) why = fmt::format("seed {} in the file", done.seed);
+          else if (done.config_sha256 != Sha256::of(spec.resolved_yaml))
+            why = "made by another config or other --set values (config_sha256 differs)";
+          else why = io::verify_result(file.string());
+          if (why.empty()) {
             for (std::size_t s = 0; s < done.stages.size(); ++s) {
               const auto& st = done.stages[s];
               row.stages.push_back({row.seed, static_cast<int>(s), st.stabilising, st.gain_error,
@@ -177,14 +250,14 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
             ++done_count;
             continue;
           }
-        } catch (const std::exception&) {
-          // Not a complete result: run it again (the write replaces it atomically).
+        } catch (const std::exception& e) {
+          why = e.what();
         }
+        // Not reusable: run it again (the write replaces it atomically).
+        std::lock_guard<std::mutex> lock(print_mutex);
+        if (!globals.quiet) eprint("scl sweep: {}: rerun: {}\n", file.string(), why);
       }
       try {
-        experiment::RunSpec spec = base;
-        spec.seed = row.seed;
-        spec.resolved_yaml = config::to_yaml(spec);
         experiment::RunOptions opts;
         opts.stop = &stop_flag();
         const auto record = experiment::run(spec, kVersion, opts);
@@ -213,7 +286,13 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
     }
   };
   std::vector<std::thread> pool;
-  for (int j = 0; j < jobs; ++j) pool.emplace_back(worker);
+  try {
+    for (int j = 0; j < jobs; ++j) pool.emplace_back(worker);
+  } catch (const std::system_error& e) {  // EAGAIN: a thread or memory limit
+    eprint("scl sweep: could start only {} of {} worker threads ({}); continuing with {}\n", pool.size(),
+           jobs, e.what(), std::max<std::size_t>(1, pool.size()));
+  }
+  if (pool.empty()) worker();  // on this thread
   for (auto& t : pool) t.join();
   if (!globals.quiet && isatty(2)) eprint("\n");
 
@@ -251,7 +330,10 @@ void add_sweep_command(CLI::App& app, Globals& globals) {
   cmd->add_option("config", args->config, "config file or built-in name")->required();
   cmd->add_option("--runs", args->runs, "number of runs (seeds first-seed ...)")->required();
   cmd->add_option("--first-seed", args->first_seed, "first seed (default 1)");
-  cmd->add_option("--jobs", args->jobs, "parallel runs (default: number of cores)");
+  cmd->add_option("--jobs", args->jobs, "parallel runs, 1 to 256 (default: number of cores; at most --runs)");
+  cmd->add_option("--max-memory", args->max_memory,
+                  "memory limit of the sweep (e.g. 8G; default 2G, capped by ulimit -v/-d): a run estimated above it is "
+                  "refused, and fewer runs go in parallel when they would exceed it together");
   cmd->add_option("--out", args->out, "output directory")->required();
   cmd->add_option("--set", args->sets, "override a config value: yaml.path=value (repeatable)");
   cmd->add_option("--shard", args->shard, "run only share i of n (0-based), e.g. 2/4: a contiguous block of the seeds");

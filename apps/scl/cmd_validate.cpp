@@ -2,18 +2,26 @@
 
 #include "commands.hpp"
 #include "common.hpp"
+#include "experiment/memory_estimate.hpp"
 
 namespace scl::app {
 
 void add_validate_command(CLI::App& app, Globals& globals) {
   auto config = std::make_shared<std::string>();
   auto sets = std::make_shared<std::vector<std::string>>();
+  auto max_memory = std::make_shared<std::string>();
   CLI::App* cmd = app.add_subcommand("validate", "check a config and print it resolved (every default filled in)");
   cmd->add_option("config", *config, "config file or built-in name")->required();
   cmd->add_option("--set", *sets, "override a config value: yaml.path=value (repeatable)");
-  cmd->callback([config, sets, &globals]() {
+  cmd->add_option("--max-memory", *max_memory, "the memory limit to compare the estimate with (default 2G)");
+  cmd->callback([config, sets, max_memory, &globals]() {
     const auto spec = load_spec(*config, *sets, std::nullopt);
-    fmt::print("{}", spec.resolved_yaml);
+    const std::uint64_t limit = memory_limit(*max_memory);
+    const std::uint64_t need = experiment::estimate_run_memory(spec);
+    // A YAML comment, so the output still loads as the resolved config.
+    fmt::print("{}# memory estimate: {} bytes ({}) per run; limit {}{}\n", spec.resolved_yaml, need,
+               experiment::format_bytes(need), experiment::format_bytes(limit),
+               need > limit ? ": over the limit, scl run and sweep refuse it" : "");
     globals.exit_code = kOk;
   });
 }

@@ -3,7 +3,11 @@
 #include <fmt/format.h>
 #include <unistd.h>
 
+#include <sys/resource.h>
+
 #include <chrono>
+#include <cstdint>
+#include <cmath>
 #include <csignal>
 #include <ctime>
 #include <filesystem>
@@ -11,6 +15,7 @@
 #include "common/error.hpp"
 #include "config/loader.hpp"
 #include "embedded_configs.hpp"
+#include "experiment/memory_estimate.hpp"
 
 namespace scl::app {
 
@@ -28,10 +33,78 @@ experiment::RunSpec load_spec(const std::string& config, const std::vector<std::
   }
   if (!loaded) spec = config::load_file(config, sets);
   if (seed) {
+    // The resolved config stores the seed as a YAML integer, which the loader reads up to 2^63-1.
+    if (*seed > static_cast<std::uint64_t>(INT64_MAX))
+      throw InputError(fmt::format("--seed: expected an integer in [0, 9223372036854775807], got {}", *seed));
     spec.seed = *seed;
     spec.resolved_yaml = config::to_yaml(spec);
   }
   return spec;
+}
+
+std::uint64_t memory_limit(const std::string& option) {
+  std::uint64_t limit = kDefaultMemoryLimit;
+  if (!option.empty()) {
+    const auto bad = [&]() {
+      return InputError("--max-memory: expected a size such as 2G, 512M or 1.5GiB (binary units), got \"" +
+                        option + "\"");
+    };
+    std::size_t used = 0;
+    double value = 0.0;
+    try {
+      value = std::stod(option, &used);
+    } catch (const std::exception&) {
+      throw bad();
+    }
+    std::string unit = option.substr(used);
+    if (unit.size() >= 3 && unit.compare(unit.size() - 2, 2, "iB") == 0) unit.erase(unit.size() - 2);
+    else if (unit.size() >= 2 && unit.back() == 'B') unit.pop_back();
+    double scale = 1.0;
+    if (unit == "K" || unit == "k") scale = 1024.0;
+    else if (unit == "M") scale = 1024.0 * 1024;
+    else if (unit == "G") scale = 1024.0 * 1024 * 1024;
+    else if (unit == "T") scale = 1024.0 * 1024 * 1024 * 1024;
+    else if (!unit.empty()) throw bad();
+    const double bytes = value * scale;
+    if (!(bytes >= 1.0 && bytes < 1.8e19)) throw bad();
+    limit = static_cast<std::uint64_t>(bytes);
+  }
+  for (const int resource : {RLIMIT_AS, RLIMIT_DATA}) {
+    rlimit rl{};
+    if (getrlimit(resource, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY)
+      limit = std::min<std::uint64_t>(limit, rl.rlim_cur);
+  }
+  return limit;
+}
+
+bool address_space_limited() {
+  rlimit rl{};
+  return getrlimit(RLIMIT_AS, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY;
+}
+
+void check_memory(const experiment::RunSpec& spec, std::uint64_t limit) {
+  const std::uint64_t need = experiment::estimate_run_memory(spec);
+  if (need > limit)
+    throw InputError(fmt::format(
+        "{}: the run needs an estimated {} ({} bytes: records, learner and the result image), "
+        "more than the memory limit of {} (--max-memory, default 2G, capped by ulimit -v/-d); "
+        "shorten the stages, raise dt or --max-memory",
+        spec.source.empty() ? spec.name : spec.source, experiment::format_bytes(need), need,
+        experiment::format_bytes(limit)));
+}
+
+void check_output_file(const std::string& out, const std::string& config_file) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const fs::file_status st = fs::symlink_status(out, ec);
+  if (ec || !fs::exists(st)) return;  // nothing there (or a missing directory: created later)
+  const auto refuse = [&](const std::string& what) {
+    throw InputError(out + ": output path is " + what + "; refusing to replace it (choose another --out)");
+  };
+  if (fs::is_symlink(st)) refuse("a symbolic link");
+  if (fs::is_directory(st)) refuse("an existing directory");
+  if (!fs::is_regular_file(st)) refuse("not a regular file (a device, FIFO or socket)");
+  if (!config_file.empty() && fs::equivalent(out, config_file, ec) && !ec) refuse("the config file");
 }
 
 std::string default_output_path(const experiment::RunSpec& spec) {
@@ -70,6 +143,7 @@ double now_seconds() {
 void install_signal_handlers() {
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
+  std::signal(SIGHUP, on_signal);  // a dropped ssh session: keep what was computed
 }
 
 Progress::Progress(bool enabled) : enabled_(enabled && isatty(STDERR_FILENO)), start_(now_seconds()) {}

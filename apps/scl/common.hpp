@@ -22,6 +22,25 @@ enum ExitCode { kOk = 0, kRunFailure = 1, kBadInput = 2, kInterrupted = 130 };
 experiment::RunSpec load_spec(const std::string& config, const std::vector<std::string>& sets,
                               std::optional<std::uint64_t> seed);
 
+/// The memory limit of a run or sweep in bytes: `option` ("2G", "512M", "1.5GiB", bytes) if not
+/// empty, else kDefaultMemoryLimit; never above RLIMIT_AS or RLIMIT_DATA when those are set.
+/// @throws InputError "--max-memory: expected ..." for a malformed option.
+inline constexpr std::uint64_t kDefaultMemoryLimit = std::uint64_t{2} << 30;
+std::uint64_t memory_limit(const std::string& option);
+
+/// Address space a worker thread reserves besides its data (an 8 MiB stack, a 64 MiB glibc malloc
+/// arena); counted against the limit only when RLIMIT_AS caps it (address_space_limited()).
+inline constexpr std::uint64_t kThreadAddressSpace = std::uint64_t{72} << 20;
+bool address_space_limited();
+
+/// Refuses (InputError: the estimate and the limit) a run whose memory estimate exceeds `limit`.
+void check_memory(const experiment::RunSpec& spec, std::uint64_t limit);
+
+/// Refuses (InputError "<out>: ...") an output file that would replace something other than a
+/// result: an existing directory, a symbolic link, a device node, FIFO or socket, or the config
+/// file `config_file` itself. A missing path or an existing regular file is fine.
+void check_output_file(const std::string& out, const std::string& config_file);
+
 /// results/<config name>/<UTC time>-seed<N>.h5
 std::string default_output_path(const experiment::RunSpec& spec);
 
@@ -40,7 +59,7 @@ void eprint(fmt::format_string<Args...> format, Args&&... args) noexcept {
   }
 }
 
-/// Set by SIGINT/SIGTERM; the runner polls it.
+/// Set by SIGINT/SIGTERM/SIGHUP; the runner polls it.
 std::atomic<bool>& stop_flag();
 void install_signal_handlers();
 

@@ -1,3 +1,3 @@
-add_library(scl_experiment stage_runner.cpp run.cpp)
+add_library(scl_experiment stage_runner.cpp run.cpp memory_estimate.cpp)
 add_library(scl::experiment ALIAS scl_experiment)
 target_link_libraries(scl_experiment PUBLIC scl::agent scl::plant scl::signal scl::linalg scl::curriculum scl::safety scl::sysid spdlog::spdlog fmt::fmt)

@@ -130,8 +130,8 @@ const std::vector<std::string> kLongRun = {"run", kSource + "/configs/msd/safe_c
 
 }  // namespace
 
-TEST_CASE("SIGINT and SIGTERM leave a valid file marked incomplete", "[apps][faults]") {
-  for (int sig : {SIGINT, SIGTERM}) {
+TEST_CASE("SIGINT, SIGTERM and SIGHUP leave a valid file marked incomplete", "[apps][faults]") {
+  for (int sig : {SIGINT, SIGTERM, SIGHUP}) {  // SIGHUP: a dropped ssh session
     const auto dir = temp_dir("signal" + std::to_string(sig));
     const auto out = dir / "r.h5";
     auto args = kLongRun;

@@ -1,0 +1,104 @@
+#include "experiment/memory_estimate.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "agent/q_learner.hpp"
+#include "experiment/stage_runner.hpp"
+#include "signal/reference.hpp"
+
+namespace scl::experiment {
+namespace {
+
+// Heap bookkeeping per allocated block (glibc: 16 bytes header, 16-byte alignment), rounded up.
+constexpr double kBlockOverhead = 32.0;
+
+/// Saturating conversion: an estimate too large for 64 bits is "too large", not a wrap.
+std::uint64_t to_bytes(double x) {
+  if (!(x < 1.8e19)) return std::numeric_limits<std::uint64_t>::max();
+  return static_cast<std::uint64_t>(std::ceil(x));
+}
+
+std::uint64_t add(std::uint64_t a, std::uint64_t b) {
+  return a > std::numeric_limits<std::uint64_t>::max() - b
+             ? std::numeric_limits<std::uint64_t>::max()
+             : a + b;
+}
+
+}  // namespace
+
+StageMemory estimate_stage_memory(const StageSpec& stage) {
+  const plant::LtiModel model = build_plant(stage.plant, stage.dt);
+  const signal::Reference reference(stage.reference, stage.dt);
+  const double n = static_cast<double>(model.A.rows());
+  const double m = static_cast<double>(model.B.cols());
+  const double p = static_cast<double>(reference.names().size());
+  const double ma = static_cast<double>(stage.task.agent_inputs.size());
+  const double nx = n + p;
+  const double d = nx + ma;
+  const auto* sherpa = std::get_if<SherpaSpec>(&stage.safety);
+  const double nr = sherpa != nullptr ? static_cast<double>(sherpa->restricted.size()) : 0.0;
+  const double steps = static_cast<double>(stage.steps()) * static_cast<double>(stage.episodes);
+
+  // Per step: doubles t, x, x_meas, r, u, u_agent, cost, sss_lower, sss_upper; int32 episode,
+  // backup_steps_left, candidates_tried, backup_index; int8 safety_mode, backup_source.
+  const double per_step = 8.0 * (1 + 2 * n + p + 2 * m + 1 + 2 * nr) + 4.0 * 4 + 2.0;
+  double record = steps * per_step;
+
+  // Kernel updates: one per epoch that can end in the stage, each with an H and a K block.
+  const double columns = static_cast<double>(agent::feature_count(static_cast<Eigen::Index>(d))) +
+                         (stage.learner.constant_feature ? 1.0 : 0.0);
+  const double epoch = std::ceil(stage.learner.sample_factor * columns);
+  if (stage.learner.learning) {
+    const double updates = std::floor(steps / std::max(1.0, epoch));
+    record += updates * (96.0 + 8.0 * (d * d + ma * nx) + 2 * kBlockOverhead);
+  }
+  // Identification rows every record_every steps: [vec(A) vec(B) vec(F)] estimate and bound.
+  const bool identifies = sherpa != nullptr || stage.sysid.enabled;
+  double working = 0.0;
+  if (identifies) {
+    const double params = n * (n + m) + p * p;
+    const double rows = std::floor(steps / std::max(1, stage.sysid.record_every)) + 1;
+    record += rows * (16.0 * params + 16.0);
+    if (stage.sysid.options.window == sysid::Window::kSliding)
+      working += 8.0 * static_cast<double>(stage.sysid.options.window_length) * (2 * n + m + 2 * p);
+    working += 8.0 * 4 * (n + m + n + p) * (n + m + n + p);  // factors and sums
+  }
+  // The learner's epoch regressor Phi (rows x columns), its QR copy, and three row vectors.
+  working += 8.0 * epoch * (2 * columns + 3);
+  return {to_bytes(record), to_bytes(working)};
+}
+
+std::uint64_t estimate_run_memory_without_baseline(const RunSpec& spec) {
+  std::uint64_t records = 0, working = 0;
+  for (const StageSpec& s : spec.stages) {
+    const StageMemory m = estimate_stage_memory(s);
+    records = add(records, m.record);
+    working = std::max(working, m.working);
+  }
+  // While the last stage runs the earlier records are held; at the write the in-memory HDF5
+  // image (lib/io/hdf5_writer.cpp: the core driver's buffer, grown by reallocation) and its copy
+  // for write(2) as well. Measured peak at the write: 4.2-4.3 times the records (one_mass,
+  // 2e5-6e6 steps); 5 leaves a margin.
+  constexpr std::uint64_t kWriteFactor = 5;
+  const std::uint64_t during = add(records, working);
+  std::uint64_t at_write = 0;
+  for (std::uint64_t i = 0; i < kWriteFactor; ++i) at_write = add(at_write, records);
+  return std::max(during, at_write);
+}
+
+std::uint64_t estimate_run_memory(const RunSpec& spec) {
+  return add(kBaselineBytes, estimate_run_memory_without_baseline(spec));
+}
+
+std::string format_bytes(std::uint64_t bytes) {
+  const double b = static_cast<double>(bytes);
+  if (b >= 1024.0 * 1024 * 1024) return fmt::format("{:.2f} GiB", b / (1024.0 * 1024 * 1024));
+  if (b >= 1024.0 * 1024) return fmt::format("{:.1f} MiB", b / (1024.0 * 1024));
+  return fmt::format("{:.0f} KiB", std::ceil(b / 1024.0));
+}
+
+}  // namespace scl::experiment

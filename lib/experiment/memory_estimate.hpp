@@ -1,0 +1,39 @@
+#pragma once
+// An upper estimate of a run's peak memory, computed from the resolved config before any work,
+// so that a run that cannot fit is refused up front instead of dying (or losing its result) late.
+#include <cstdint>
+#include <string>
+
+#include "experiment/spec.hpp"
+
+namespace scl::experiment {
+
+/// The parts of a stage's estimate, in bytes.
+struct StageMemory {
+  std::uint64_t record{0};   ///< the StageRecord's buffers, kept until the run is written
+  std::uint64_t working{0};  ///< live during the stage only: the learner's regressor, its QR
+                             ///< and the identifier's window
+};
+
+/// Bytes the stage runner allocates for `stage`: per step t, episode, x, x_meas, r, u, u_agent,
+/// cost, the safety series and the SSS; one kernel update (d² + m_a(n+p) numbers) per epoch;
+/// one identification row (2 P + 2 numbers) per `record_every` steps; the learner's epoch
+/// regressor (rows × columns, twice: the matrix and its QR) and a sliding identification window.
+/// @throws std::invalid_argument for a stage the config validation should have rejected.
+StageMemory estimate_stage_memory(const StageSpec& stage);
+
+/// Fixed cost of the process (code, libraries, heap arenas), measured: ~25 MiB here.
+inline constexpr std::uint64_t kBaselineBytes = std::uint64_t{64} << 20;
+
+/// Peak bytes of one run in its own process: the baseline, then the larger of (every stage's
+/// record + the largest working set) and the write (5 x the records: the records, the in-memory
+/// HDF5 image as the core driver grows it, and its copy; measured 4.2-4.3 x).
+std::uint64_t estimate_run_memory(const RunSpec& spec);
+
+/// Peak bytes of a run without the baseline, for `jobs` runs sharing one process.
+std::uint64_t estimate_run_memory_without_baseline(const RunSpec& spec);
+
+/// "1.23 GiB", "512 MiB", "900 KiB".
+std::string format_bytes(std::uint64_t bytes);
+
+}  // namespace scl::experiment
