@@ -489,7 +489,10 @@ void write_atomically(const std::string& path, Build&& build) {
   std::vector<unsigned char> image;
   try {
     const detail::SilenceErrors silence;
-    image = build(path);
+    // Not `path` itself: H5Fcreate first opens an existing file of that name without truncation,
+    // and the core driver reads all of it into memory (a 300 MB file at --out cost 300 MB). A
+    // name below `path` never names a file (it is a regular file, or absent).
+    image = build(path + "/.scl-in-memory-image");
   } catch (const detail::Hdf5Error& e) {
     throw RunError(fmt::format("{}: cannot write result: {}", path, e.what()));
   }

@@ -199,8 +199,12 @@ TEST_CASE("the memory estimate bounds the measured peak over a range of sizes",
   for (std::size_t i = 0; i < cases.size(); ++i) {
     const Case& c = cases[i];
     const long long estimate = validate_estimate(c.config + " " + c.sets);
-    std::vector<std::string> args = {"run", c.config, "-q", "--out",
-                                     (dir / ("r" + std::to_string(i) + ".h5")).string()};
+    const fs::path out = dir / ("r" + std::to_string(i) + ".h5");
+    // A large file already at the output path is replaced, never read: libhdf5's core driver
+    // used to load it whole (a sparse file: no disk space needed).
+    write_file(out, "old");
+    fs::resize_file(out, std::uintmax_t{512} << 20);
+    std::vector<std::string> args = {"run", c.config, "-q", "--out", out.string()};
     std::stringstream sets(c.sets);
     for (std::string word; sets >> word;) args.push_back(word);
     const auto m = measure(args, dir / "log");
