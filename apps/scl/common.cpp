@@ -84,13 +84,25 @@ bool address_space_limited() {
 
 void check_memory(const experiment::RunSpec& spec, std::uint64_t limit) {
   const std::uint64_t need = experiment::estimate_run_memory(spec);
-  if (need > limit)
-    throw InputError(fmt::format(
-        "{}: the run needs an estimated {} ({} bytes: records, learner and the result image), "
-        "more than the memory limit of {} (--max-memory, default 2G, capped by ulimit -v/-d); "
-        "shorten the stages, raise dt or --max-memory",
-        spec.source.empty() ? spec.name : spec.source, experiment::format_bytes(need), need,
-        experiment::format_bytes(limit)));
+  if (need <= limit) return;
+  // Name the stage that costs most, and whether its records or its working set do.
+  std::size_t worst = 0;
+  experiment::StageMemory worst_memory;
+  for (std::size_t i = 0; i < spec.stages.size(); ++i) {
+    const experiment::StageMemory m = experiment::estimate_stage_memory(spec.stages[i]);
+    if (std::max(m.record, m.working) > std::max(worst_memory.record, worst_memory.working)) {
+      worst = i;
+      worst_memory = m;
+    }
+  }
+  throw InputError(fmt::format(
+      "{}: the run needs an estimated {} ({} bytes), more than the memory limit of {} "
+      "(--max-memory, default 2G, capped by ulimit -v/-d); largest: stages[{}] with {} of records "
+      "(kept to the end, 5x at the write) and a {} learner/identifier working set; shorten the "
+      "stages, raise dt, lower agent.sample_factor or raise --max-memory",
+      spec.source.empty() ? spec.name : spec.source, experiment::format_bytes(need), need,
+      experiment::format_bytes(limit), worst, experiment::format_bytes(worst_memory.record),
+      experiment::format_bytes(worst_memory.working)));
 }
 
 void check_output_file(const std::string& out, const std::string& config_file) {

@@ -227,12 +227,18 @@ TEST_CASE("a run over the memory limit is refused before any work, with the figu
   INFO(big.output);
   CHECK(big.code == 2);
   CHECK(big.output.find("the run needs an estimated") != std::string::npos);
+  CHECK(big.output.find("largest: stages[0]") != std::string::npos);
   CHECK(big.output.find("more than the memory limit of 2.00 GiB") != std::string::npos);
   CHECK(took.count() < 5.0);
   CHECK_FALSE(fs::exists(out));
   // The same under a raised limit estimates above 10 GiB: validate says so.
   const auto v = run("validate " + kOneMass + " --set stages[0].duration=1000000");
   CHECK(v.output.find("over the limit, scl run and sweep refuse it") != std::string::npos);
+  // The message names the stage that costs most.
+  const auto second = run("run " + kSource + "/configs/msd/curriculum.yaml --set stages[1].duration=500000 --out " +
+                          out.string());
+  CHECK(second.code == 2);
+  CHECK(second.output.find("largest: stages[1]") != std::string::npos);
   // An explicit limit, and a malformed one.
   const auto small = run("run " + kOneMass + " --max-memory 10M --out " + out.string());
   CHECK(small.code == 2);
