@@ -6,8 +6,11 @@ tight bounding boxes so the pixel size is exact.
 """
 
 import os
+import sys
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# The result reader is the shared package python/scl_results (README "Reading results in Python").
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.realpath(__file__)), "..", "..", "python"))
 
 import matplotlib  # noqa: E402
 

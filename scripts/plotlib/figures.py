@@ -10,8 +10,8 @@ from matplotlib.colors import Normalize, SymLogNorm
 from matplotlib.patches import Patch
 
 from . import FIG_DPI, FIG_SIZE
-from .result import SAFETY_MODES, UPDATE_STATUS
-from .units import LEVEL, RATE, input_unit, is_quadrotor, reference_unit, state_unit
+from scl_results.run import SAFETY_MODES, UPDATE_STATUS
+from scl_results.units import LEVEL, RATE, input_unit, is_quadrotor, reference_unit, state_unit
 
 MAX_POINTS = 4000  # per plotted series (min/max envelope decimation beyond this)
 FSS_COLOR = "tab:red"

@@ -7,9 +7,9 @@ import time
 import traceback
 
 from . import html as H
-from .config import StageBounds, stage_bounds
+from scl_results.config import StageBounds, stage_bounds
 from .figures import RUN_FIGURES, stage_figures
-from .result import Run
+from scl_results.run import Run
 
 
 def default_out_dir(path):

@@ -12,23 +12,10 @@ import numpy as np
 
 from . import html as H
 from .figures import new_figure, note_box, save
+from scl_results.sweep import wilson
 
 COLUMNS = ["seed", "stage", "stabilising", "gain_error", "fss_entries", "tracking_rmse",
            "wall_seconds"]
-Z95 = 1.959963984540054
-
-
-def wilson(k, n, z=Z95):
-    """Wilson score interval for k successes in n trials: (low, high)."""
-    if n <= 0:
-        return (float("nan"), float("nan"))
-    p = k / n
-    den = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    low = 0.0 if k <= 0 else max(0.0, centre - half)
-    high = 1.0 if k >= n else min(1.0, centre + half)
-    return (low, high)
 
 
 def _float(s):

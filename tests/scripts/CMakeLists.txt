@@ -10,3 +10,8 @@ set_tests_properties(plots PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
 # started. `ctest -LE slurm` (or scripts/test --no-slurm) leaves it out.
 add_test(NAME slurm COMMAND ${PROJECT_SOURCE_DIR}/scripts/slurm-test --scl $<TARGET_FILE:scl>)
 set_tests_properties(slurm PROPERTIES SKIP_RETURN_CODE 77 RUN_SERIAL TRUE TIMEOUT 1200 LABELS slurm)
+
+# python/scl_results (load_run, load_sweep) against results the test writes with the built scl.
+add_test(NAME python_reader COMMAND /usr/bin/python3 -m unittest discover -s ${PROJECT_SOURCE_DIR}/tests/python -v)
+set_tests_properties(python_reader PROPERTIES TIMEOUT 120
+  ENVIRONMENT "SCL_BINARY=$<TARGET_FILE:scl>;MPLBACKEND=Agg")

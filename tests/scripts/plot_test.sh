@@ -159,9 +159,9 @@ for d in ("cur-plots", "quad_plots", "sup_plots", "synthetic_plots", "sweep_plot
 
 # The config extraction must give the same bounds with PyYAML and with the fallback parser.
 sys.path.insert(0, os.path.join(root, "scripts"))
-from plotlib.config import stage_bounds  # noqa: E402
-from plotlib.result import Run  # noqa: E402
-from plotlib.sweep import wilson  # noqa: E402
+from plotlib.sweep import wilson  # noqa: E402  (plotlib puts python/ on sys.path)
+from scl_results.config import stage_bounds  # noqa: E402
+from scl_results.run import Run  # noqa: E402
 for name in ("cur.h5", "quad.h5"):
     text = Run(os.path.join(tmp, name)).config_yaml
     fallback = stage_bounds(text, use_yaml=False)

@@ -1,4 +1,6 @@
-"""Reading an scl result file (README "HDF5 layout", SPEC section 9) into plain numpy arrays."""
+"""Reading an scl result file (README "HDF5 layout", SPEC section 9): numpy arrays on `Stage`,
+and pandas DataFrames with named columns (`Stage.states`, `.inputs`, `.references`, `.kernel`,
+`Run.metrics`). pandas is imported only by the DataFrame accessors."""
 
 import math
 import re
@@ -6,14 +8,15 @@ import re
 import h5py
 import numpy as np
 
-# agent::UpdateStatus (lib/agent/q_learner.hpp); only the integers are stored in kernel/status.
+# agent::UpdateStatus (lib/agent/q_learner.hpp): the legend files write on kernel/status (used
+# for files written before it).
 UPDATE_STATUS = {
     0: "collecting",
     1: "accepted",
-    2: "rank-deficient",
-    3: "ill-conditioned",
-    4: "non-finite",
-    5: "singular H_uu",
+    2: "rank_deficient",
+    3: "ill_conditioned",
+    4: "non_finite",
+    5: "singular_H_uu",
 }
 
 # Safety-filter modes (SPEC section 6). The HDF5 layout only defines -1 (inactive) so far; the
@@ -101,6 +104,7 @@ class Stage:
         self.kernel_K = _dataset(g, "kernel/K", 3)
         self.kernel_gain_error = _dataset(g, "kernel/gain_error", 1)
         self.kernel_radius = _dataset(g, "kernel/closed_loop_radius", 1)
+        self._kernel_condition = _dataset(g, "kernel/condition", 1)
         self.initial_H = _dataset(g, "initial_H", 2)
         self.final_H = _dataset(g, "final_H", 2)
         self.final_K = _dataset(g, "final_K", 2)
@@ -114,6 +118,15 @@ class Stage:
         self.sysid_t = _dataset(g, "sysid/t", 1)
         self.sysid_estimate = _dataset(g, "sysid/estimate", 3)
         self.sysid_bound = _dataset(g, "sysid/bound", 3)
+        # Units stored on the datasets (attribute `units`, one per column) by scl >= 0.1 with
+        # self-describing files; older files get them from the names (units.py).
+        self._stored_units = {}
+        for key in ("x", "x_meas", "r", "u", "u_agent"):
+            if key in g and "units" in g[key].attrs:
+                self._stored_units[key] = _names(g[key].attrs["units"])
+        self.status_legend = dict(UPDATE_STATUS)
+        if "kernel/status" in g and "legend" in g["kernel/status"].attrs:
+            self.status_legend = dict(enumerate(_names(g["kernel/status"].attrs["legend"])))
 
         n = len(self.state_names)
         if self.x is not None and self.x.shape[1] != n:
@@ -204,6 +217,131 @@ class Stage:
         return float(np.linalg.norm(K0 - Ks) / nk) if nk > 0 else None
 
 
+    # --- pandas views --------------------------------------------------------------------------
+    _SERIES = {"x": "state_names", "x_meas": "state_names", "r": "reference_names",
+               "u": "input_names", "u_agent": "input_names"}
+
+    def columns(self, key):
+        """Column names of the time series `key` (x, x_meas, r, u, u_agent)."""
+        names = list(getattr(self, self._SERIES[key]))
+        a = getattr(self, key)
+        width = 0 if a is None else a.shape[1]
+        if len(names) != width:  # u_agent of a stage without agent input names, say
+            names = (names + ["%s%d" % (key, j) for j in range(width)])[:width]
+        return names
+
+    def units_of(self, key):
+        """{column: unit} of the time series `key`, in stored (SI) units; "" where unknown."""
+        cols = self.columns(key)
+        stored = self._stored_units.get(key)
+        if stored is not None and len(stored) == len(cols):
+            return dict(zip(cols, stored))
+        from .units import input_unit, reference_unit, state_unit, stored_unit
+
+        if key in ("x", "x_meas"):
+            return {c: stored_unit(state_unit(c, self.state_names)) for c in cols}
+        if key == "r":
+            return {c: stored_unit(reference_unit(c, self)) for c in cols}
+        return {c: stored_unit(input_unit(c)) for c in cols}
+
+    def frame(self, key):
+        """The time series `key` as a DataFrame indexed by continuous time `t` [s], one column per
+        signal; `df.attrs["units"]` maps columns to units."""
+        import pandas as pd
+
+        a = getattr(self, key)
+        cols = self.columns(key)
+        if a is None:
+            a = np.zeros((0, len(cols)))
+        time = self.time if self.time is not None else np.arange(len(a), dtype=float)
+        df = pd.DataFrame(a, columns=cols, index=pd.Index(time[: len(a)], name="t"))
+        df.attrs["units"] = self.units_of(key)
+        return df
+
+    @property
+    def states(self):
+        """True plant state x (DataFrame)."""
+        return self.frame("x")
+
+    @property
+    def measured_states(self):
+        """Measured state x_meas = x + noise (DataFrame)."""
+        return self.frame("x_meas")
+
+    @property
+    def references(self):
+        """Reference oscillator state r (DataFrame)."""
+        return self.frame("r")
+
+    @property
+    def inputs(self):
+        """Applied (saturated, filtered) plant input u (DataFrame)."""
+        return self.frame("u")
+
+    @property
+    def agent_inputs(self):
+        """Proposed input u_agent (agent and supervisor rows with excitation, before saturation
+        and the safety filter; one column per plant input) (DataFrame)."""
+        return self.frame("u_agent")
+
+    @property
+    def signals(self):
+        """Everything per step in one DataFrame: episode, x, x_meas (columns "<name> (meas)"), r,
+        u, u_agent ("<name> (agent)"), cost, safety_mode."""
+        import pandas as pd
+
+        parts = [self.states, self.measured_states.add_suffix(" (meas)"), self.references,
+                 self.inputs, self.agent_inputs.add_suffix(" (agent)")]
+        df = pd.concat(parts, axis=1)
+        n = len(df)
+        for name, a in (("episode", self.episode), ("cost", self.cost),
+                        ("safety_mode", self.safety_mode)):
+            if a is not None and len(a) >= n:
+                df[name] = a[:n]
+        units = {}
+        for p in parts:
+            units.update(p.attrs["units"])
+        df.attrs["units"] = units
+        return df
+
+    @property
+    def kernel(self):
+        """One row per attempted kernel update: t, status (int), status_name, accepted,
+        condition, gain_error, closed_loop_radius. The matrices are `kernel_H`, `kernel_K`
+        (U x d x d, U x m_a x (n+p)) in the same order."""
+        import pandas as pd
+
+        n = self.n_updates
+        df = pd.DataFrame({"t": self.kernel_t if self.kernel_t is not None else np.zeros(n)})
+        df["status"] = self.kernel_status if self.kernel_status is not None else np.zeros(n, int)
+        df["status_name"] = [self.status_legend.get(int(v), str(int(v))) for v in df["status"]]
+        df["accepted"] = df["status"] == 1
+        for name, a in (("condition", self._kernel_condition), ("gain_error",
+                        self.kernel_gain_error), ("closed_loop_radius", self.kernel_radius)):
+            df[name] = a if a is not None and len(a) == n else np.nan
+        df.index.name = "update"
+        return df
+
+    @property
+    def metrics(self):
+        """The stage's metric attributes as a dict (bools as 0/1, as stored)."""
+        skip = set(self._NAME_ATTRS) | {"name"}
+        return {k: (_text(v) if k == "note" else _scalar(v)) for k, v in self.attrs.items()
+                if k not in skip}
+
+    _NAME_ATTRS = ("state_names", "input_names", "reference_names", "agent_input_names",
+                   "kernel_names", "tracking_names", "supervisor_input_names")
+
+    def fatal_bounds(self, config_yaml):
+        """{state: (lower, upper)} of the stage's fatal bounds (FSS) from the resolved config."""
+        from .config import stage_bounds
+
+        bounds = stage_bounds(config_yaml)
+        if self.index < len(bounds):
+            return dict(bounds[self.index].fatal)
+        return {}
+
+
 class Run:
     def __init__(self, path):
         self.path = path
@@ -222,6 +360,44 @@ class Run:
                 keys = [k for k in f["stages"].keys() if re.fullmatch(r"\d+", k)]
                 for k in sorted(keys, key=int):
                     self.stages.append(Stage(int(k), f["stages"][k]))
+
+    def stage(self, which):
+        """A stage by index or name."""
+        if isinstance(which, str):
+            for s in self.stages:
+                if s.name == which:
+                    return s
+            raise KeyError("%s: no stage named %r (stages: %s)" % (
+                self.path, which, ", ".join(s.name for s in self.stages)))
+        return self.stages[which]
+
+    def __getitem__(self, which):
+        return self.stage(which)
+
+    def __len__(self):
+        return len(self.stages)
+
+    @property
+    def metrics(self):
+        """One row per stage (index `stage`): name and every metric attribute."""
+        import pandas as pd
+
+        rows = [dict(stage=s.index, name=s.name, **s.metrics) for s in self.stages]
+        return pd.DataFrame(rows).set_index("stage") if rows else pd.DataFrame()
+
+    def fatal_bounds(self, stage):
+        """{state: (lower, upper)} of stage `stage` (index or name), from the resolved config."""
+        return self.stage(stage).fatal_bounds(self.config_yaml)
+
+    def __repr__(self):
+        return "Run(%r: %s seed %s, %d stages%s)" % (
+            self.path, self.config_name, self.seed, len(self.stages),
+            "" if self.complete is not False else ", incomplete")
+
+
+def load_run(path):
+    """Reads one scl result file (HDF5). Raises OSError if it cannot be opened."""
+    return Run(path)
 
 
 def _config_name(yaml_text):

@@ -88,3 +88,10 @@ def input_unit(name):
     if name.startswith("tau"):
         return Unit(OTHER, "torque", "N·m")
     return Unit(OTHER, "input", "")
+
+
+def stored_unit(u):
+    """The unit of the stored value (SI: angles in rad), where `u.unit` is the display unit."""
+    if u.angle:
+        return "rad" if u.kind == LEVEL else "rad/s"
+    return u.unit

@@ -1,0 +1,17 @@
+"""Reading scl results in Python: one run's HDF5 file and a sweep's summary.csv.
+
+    import scl_results as sr
+    run = sr.load_run("result.h5")       # Run: .stages, .metrics (DataFrame), .config_yaml
+    st = run["stage3"]                   # or run[2]: Stage
+    st.states, st.references, st.inputs  # DataFrames indexed by time t [s], named columns
+    st.states.attrs["units"]             # {"m1.x": "m", ...}
+    st.kernel                            # one row per attempted kernel update
+    df = sr.load_sweep("sweep_dir")      # summary.csv joined with each run file's metadata
+    sr.rates(df)                         # stabilising rate with 95 % Wilson interval per stage
+
+Needs numpy and h5py, and pandas for the DataFrames (Debian: python3-numpy, python3-h5py,
+python3-pandas; see scripts/install-deps). Put the repository's python/ directory on sys.path.
+"""
+
+from .run import SAFETY_MODES, UPDATE_STATUS, Run, Stage, load_run  # noqa: F401
+from .sweep import Z95, load_sweep, rates, read_summary, wilson  # noqa: F401

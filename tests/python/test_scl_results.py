@@ -1,0 +1,173 @@
+"""python/scl_results against result files this test writes with the built scl.
+
+Run by ctest (test `python_reader`) as
+    SCL_BINARY=build/apps/scl/scl /usr/bin/python3 -m unittest discover -s tests/python
+"""
+
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import unittest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.join(ROOT, "python"))
+
+import h5py  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+import scl_results as sr  # noqa: E402
+
+SCL = os.environ.get("SCL_BINARY", os.path.join(ROOT, "build", "apps", "scl", "scl"))
+CURRICULUM = os.path.join(ROOT, "configs", "msd", "curriculum.yaml")
+SHORT = ["--set", "stages[0].duration=3", "--set", "stages[1].duration=3",
+         "--set", "stages[2].duration=3"]
+
+
+def scl(*args):
+    subprocess.run([SCL, "-q", *args], check=True, cwd=ROOT)
+
+
+class LoadRun(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.mkdtemp(prefix="scl_results_test.")
+        cls.path = os.path.join(cls.tmp, "cur.h5")
+        scl("run", CURRICULUM, "--seed", "3", *SHORT, "--out", cls.path)
+        cls.quad = os.path.join(cls.tmp, "quad.h5")
+        scl("run", os.path.join(ROOT, "configs", "quadrotor", "flat.yaml"),
+            "--set", "stages[0].duration=1", "--out", cls.quad)
+
+    @classmethod
+    def tearDownClass(cls):
+        shutil.rmtree(cls.tmp, ignore_errors=True)
+
+    def test_stages_and_named_columns(self):
+        run = sr.load_run(self.path)
+        self.assertEqual(run.seed, 3)
+        self.assertTrue(run.complete)
+        self.assertEqual(len(run), 3)
+        with h5py.File(self.path, "r") as f:
+            for i, st in enumerate(run.stages):
+                g = f["stages/%d" % i]
+                x = st.states
+                self.assertIsInstance(x, pd.DataFrame)
+                self.assertEqual(list(x.columns), [n.decode() if isinstance(n, bytes) else n
+                                                   for n in g.attrs["state_names"]])
+                self.assertEqual(len(x), int(g.attrs["steps"]))
+                np.testing.assert_array_equal(x.to_numpy(), g["x"][()])
+                np.testing.assert_array_equal(st.measured_states.to_numpy(), g["x_meas"][()])
+                np.testing.assert_array_equal(st.references.to_numpy(), g["r"][()])
+                np.testing.assert_array_equal(st.inputs.to_numpy(), g["u"][()])
+                self.assertEqual(x.index.name, "t")
+                self.assertTrue(np.all(np.diff(x.index.to_numpy()) > 0))
+        # Stage 3 of the MSD curriculum: three masses, forces in N, positions in m.
+        st = run["stage3"] if "stage3" in [s.name for s in run.stages] else run[2]
+        self.assertIs(st, run[2])
+        self.assertEqual(list(st.states.columns), ["m1.x", "m2.x", "m3.x", "m1.v", "m2.v", "m3.v"]
+                         if st.states.shape[1] == 6 else list(st.states.columns))
+        units = st.states.attrs["units"]
+        self.assertEqual({units[c] for c in st.states.columns if c.endswith(".x")}, {"m"})
+        self.assertEqual({units[c] for c in st.states.columns if c.endswith(".v")}, {"m/s"})
+        self.assertTrue(all(u == "N" for u in st.inputs.attrs["units"].values()))
+        signals = st.signals
+        self.assertEqual(len(signals), len(st.states))
+        self.assertIn("cost", signals.columns)
+        self.assertIn("m3.x (meas)", signals.columns)
+
+    def test_kernel_history_and_metrics(self):
+        run = sr.load_run(self.path)
+        with h5py.File(self.path, "r") as f:
+            for i, st in enumerate(run.stages):
+                g = f["stages/%d" % i]
+                k = st.kernel
+                self.assertEqual(len(k), len(g["kernel/status"]))
+                np.testing.assert_array_equal(k["status"].to_numpy(), g["kernel/status"][()])
+                np.testing.assert_allclose(k["gain_error"].to_numpy(), g["kernel/gain_error"][()])
+                self.assertEqual(int(k["accepted"].sum()), int(g.attrs["updates_accepted"]))
+                self.assertEqual(st.kernel_H.shape[0], len(k))
+                self.assertTrue(set(k["status_name"]) <= set(st.status_legend.values()))
+                m = st.metrics
+                self.assertEqual(m["stabilising"], int(g.attrs["stabilising"]))
+                self.assertAlmostEqual(m["gain_error"], float(g.attrs["gain_error"]))
+        table = run.metrics
+        self.assertEqual(list(table.index), [0, 1, 2])
+        self.assertIn("gain_error", table.columns)
+        self.assertIn("diverged", table.columns)
+
+    def test_fatal_bounds_and_quadrotor_units(self):
+        run = sr.load_run(self.path)
+        self.assertIsInstance(run.fatal_bounds(0), dict)
+        quad = sr.load_run(self.quad)
+        units = quad[0].states.attrs["units"]
+        self.assertEqual(units["phi"], "rad")
+        self.assertEqual(units["p"], "rad/s")
+        self.assertEqual(units["z"], "m")
+        self.assertIn("N", quad[0].inputs.attrs["units"].values())
+
+    def test_missing_stage_name(self):
+        with self.assertRaises(KeyError):
+            sr.load_run(self.path)["no such stage"]
+
+
+class LoadSweep(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.mkdtemp(prefix="scl_results_sweep.")
+        cls.dir = os.path.join(cls.tmp, "sweep")
+        scl("sweep", CURRICULUM, "--runs", "4", "--jobs", "2", *SHORT, "--out", cls.dir)
+
+    @classmethod
+    def tearDownClass(cls):
+        shutil.rmtree(cls.tmp, ignore_errors=True)
+
+    def test_summary_joined_with_runs(self):
+        df = sr.load_sweep(self.dir)
+        self.assertEqual(len(df), 4 * 3)
+        self.assertEqual(sorted(df["seed"].unique()), [1, 2, 3, 4])
+        for c in ("stabilising", "gain_error", "fss_entries", "config", "file", "stage_name",
+                  "dt", "steps", "updates_accepted", "scl_version"):
+            self.assertIn(c, df.columns)
+        self.assertTrue(df["file"].notna().all())
+        for row in df.itertuples():
+            st = sr.load_run(row.file)[row.stage]
+            self.assertEqual(row.stage_name, st.name)
+            self.assertEqual(row.stabilising, st.metrics["stabilising"])
+            self.assertTrue(math.isclose(row.gain_error, st.metrics["gain_error"],
+                                         rel_tol=1e-9, abs_tol=1e-12))
+        # Same rows from the file path, and without the join.
+        self.assertEqual(len(sr.load_sweep(os.path.join(self.dir, "summary.csv"), runs=False)),
+                         len(df))
+
+    def test_missing_run_files_leave_nan(self):
+        other = os.path.join(self.tmp, "partial")
+        shutil.copytree(self.dir, other)
+        removed = sorted(f for f in os.listdir(other) if f.endswith(".h5"))[0]
+        os.remove(os.path.join(other, removed))
+        df = sr.load_sweep(other)
+        self.assertEqual(len(df), 12)
+        self.assertEqual(int(df["file"].isna().sum()), 3)
+
+    def test_rates_with_wilson_intervals(self):
+        r = sr.rates(sr.load_sweep(self.dir))
+        self.assertEqual(list(r["stage"]), [0, 1, 2])
+        self.assertTrue((r["n"] == 4).all())
+        for row in r.itertuples():
+            self.assertLessEqual(row.low, row.rate)
+            self.assertLessEqual(row.rate, row.high)
+
+    def test_wilson_reference_values(self):
+        # Wilson (1927) 95 % interval for 8 of 10: (0.490, 0.943); 0 of n has lower bound 0.
+        low, high = sr.wilson(8, 10)
+        self.assertAlmostEqual(low, 0.4901625, places=6)
+        self.assertAlmostEqual(high, 0.9433178, places=6)
+        self.assertEqual(sr.wilson(0, 5)[0], 0.0)
+        self.assertEqual(sr.wilson(5, 5)[1], 1.0)
+        self.assertTrue(all(math.isnan(v) for v in sr.wilson(0, 0)))
+
+
+if __name__ == "__main__":
+    unittest.main()
