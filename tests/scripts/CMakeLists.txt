@@ -15,3 +15,8 @@ set_tests_properties(slurm PROPERTIES SKIP_RETURN_CODE 77 RUN_SERIAL TRUE TIMEOU
 add_test(NAME python_reader COMMAND /usr/bin/python3 -m unittest discover -s ${PROJECT_SOURCE_DIR}/tests/python -v)
 set_tests_properties(python_reader PROPERTIES TIMEOUT 120
   ENVIRONMENT "SCL_BINARY=$<TARGET_FILE:scl>;MPLBACKEND=Agg")
+
+# docs/notebooks/explore.ipynb executed headless (jupyter nbconvert, Debian's python3 kernel); a
+# cell that raises fails the test.
+add_test(NAME notebook COMMAND ${PROJECT_SOURCE_DIR}/tests/scripts/notebook_test.sh $<TARGET_FILE:scl>)
+set_tests_properties(notebook PROPERTIES TIMEOUT 180)
