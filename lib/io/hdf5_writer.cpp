@@ -12,6 +12,7 @@
 #include <limits>
 #include <system_error>
 
+#include "agent/q_learner.hpp"  // UpdateStatus, for kernel/status's legend (header only)
 #include "common/error.hpp"
 #include "io/atomic_file.hpp"
 #include "io/hdf5_handle.hpp"
@@ -193,6 +194,114 @@ void validate_stage(const StageRecord& s, std::size_t i, const std::string& path
 }
 
 // ---------------------------------------------------------------------------------------------
+// Self-description: column names and units on the datasets, the status legend, the cost.
+
+/// Legend of kernel/status, indexed by the stored value. A switch without default, so a new
+/// agent::UpdateStatus enumerator is a -Wswitch warning here until it is named.
+constexpr const char* status_name(agent::UpdateStatus s) {
+  switch (s) {
+    case agent::UpdateStatus::kCollecting: return "collecting";
+    case agent::UpdateStatus::kAccepted: return "accepted";
+    case agent::UpdateStatus::kRankDeficient: return "rank_deficient";
+    case agent::UpdateStatus::kIllConditioned: return "ill_conditioned";
+    case agent::UpdateStatus::kNonFinite: return "non_finite";
+    case agent::UpdateStatus::kSingularHuu: return "singular_H_uu";
+  }
+  return "unknown";
+}
+
+std::vector<std::string> status_legend() {
+  std::vector<std::string> legend;
+  for (int i = 0; i <= static_cast<int>(agent::UpdateStatus::kSingularHuu); ++i)
+    legend.emplace_back(status_name(static_cast<agent::UpdateStatus>(i)));
+  return legend;
+}
+
+bool ends_with(const std::string& s, const std::string& tail) {
+  return s.size() >= tail.size() && s.compare(s.size() - tail.size(), tail.size(), tail) == 0;
+}
+
+/// SI unit of a plant state from the plants' naming (plant/mass_spring_damper.cpp: <mass>.x [m],
+/// <mass>.v [m/s]; plant/quadrotor.cpp: phi theta psi [rad], p q r [rad/s], x y z [m],
+/// u v w [m/s]); "" where the name does not tell (generic LTI plants).
+std::string state_unit(const std::string& name, bool quadrotor) {
+  if (quadrotor) {
+    if (name == "phi" || name == "theta" || name == "psi") return "rad";
+    if (name == "p" || name == "q" || name == "r") return "rad/s";
+    if (name == "x" || name == "y" || name == "z") return "m";
+    if (name == "u" || name == "v" || name == "w") return "m/s";
+  }
+  if (ends_with(name, ".x")) return "m";
+  if (ends_with(name, ".v")) return "m/s";
+  return "";
+}
+
+/// Plant inputs: MSD forces <mass>.f [N]; quadrotor f_t [N], tau_* [N·m], Omega* [rad/s].
+std::string input_unit(const std::string& name) {
+  if (name.rfind("Omega", 0) == 0) return "rad/s";
+  if (name == "f_t" || ends_with(name, ".f") || name.rfind("f_", 0) == 0) return "N";
+  if (name.rfind("tau", 0) == 0) return "N·m";
+  return "";
+}
+
+std::vector<std::string> state_units(const StageRecord& s) {
+  bool quadrotor = false;
+  for (const auto& n : s.state_names) quadrotor = quadrotor || n == "phi" || n == "theta";
+  std::vector<std::string> units;
+  for (const auto& n : s.state_names) units.push_back(state_unit(n, quadrotor));
+  return units;
+}
+
+/// A reference has the unit of the state tracking it (tracking_names "state-reference"), and
+/// "<ref>.rate" that unit per second.
+std::vector<std::string> reference_units(const StageRecord& s) {
+  const std::vector<std::string> x_units = state_units(s);
+  const auto tracked_unit = [&](const std::string& ref) -> std::string {
+    for (std::size_t i = 0; i < s.state_names.size(); ++i)
+      for (const auto& t : s.tracking_names)
+        if (t == s.state_names[i] + "-" + ref) return x_units[i];
+    return "";
+  };
+  std::vector<std::string> units;
+  for (const auto& r : s.reference_names) {
+    std::string u = tracked_unit(r);
+    if (u.empty() && ends_with(r, ".rate")) {
+      u = tracked_unit(r.substr(0, r.size() - 5));
+      if (!u.empty()) u += "/s";
+    }
+    units.push_back(u);
+  }
+  return units;
+}
+
+std::vector<std::string> input_units(const std::vector<std::string>& names) {
+  std::vector<std::string> units;
+  for (const auto& n : names) units.push_back(input_unit(n));
+  return units;
+}
+
+/// Opens a dataset written before, to attach attributes to it.
+Group open_dataset(const Group& parent, const std::string& name) {
+  return Group{checked(H5Dopen2(parent.id(), name.c_str(), H5P_DEFAULT), H5Dclose,
+                       parent.child(name) + ": open dataset"),
+               parent.child(name)};
+}
+
+/// `columns` and `units` (one per column) on the time series `name`.
+void describe_series(const Writer& w, const Group& parent, const std::string& name,
+                     const std::vector<std::string>& columns,
+                     const std::vector<std::string>& units) {
+  const Group d = open_dataset(parent, name);
+  w.attr(d, "columns", columns);
+  w.attr(d, "units", units);
+}
+
+constexpr const char* kCostDefinition =
+    "y'Q1 y + u_a'R u_a per step, y = [x_meas; r] (measured state, not the true one, and the "
+    "reference), Q1 = C1'Q C1 on the tracking errors e = C1 y, u_a = the agent's rows of the "
+    "applied input u (after saturation and the safety filter, excitation included)";
+
+// ---------------------------------------------------------------------------------------------
 
 void write_kernel_updates(const Writer& w, const Group& stage, const StageRecord& s) {
   const Group g = w.group(stage, "kernel");
@@ -236,6 +345,30 @@ void write_kernel_updates(const Writer& w, const Group& stage, const StageRecord
   w.dataset(g, "rank", H5T_STD_I32LE, H5T_NATIVE_INT32, {U}, rank.data());
   w.dataset(g, "gain_error", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, gain_error.data());
   w.dataset(g, "closed_loop_radius", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, radius.data());
+
+  w.attr(open_dataset(g, "t"), "units", std::string("s"));
+  {
+    const Group d = open_dataset(g, "H");
+    w.attr(d, "rows", s.kernel_names);
+    w.attr(d, "columns", s.kernel_names);
+    w.attr(d, "description",
+           std::string("kernel H after each attempt, Q(Z) = Z'H Z, Z = [x; r; u_a]"));
+  }
+  {
+    const Group d = open_dataset(g, "K");
+    std::vector<std::string> columns = s.state_names;
+    columns.insert(columns.end(), s.reference_names.begin(), s.reference_names.end());
+    w.attr(d, "rows", s.agent_input_names);
+    w.attr(d, "columns", columns);
+    w.attr(d, "description", std::string("agent gain after each attempt, u_a = -K [x; r]"));
+  }
+  {
+    const Group d = open_dataset(g, "status");
+    w.attr(d, "legend", status_legend());
+    w.attr(d, "description",
+           std::string("agent::UpdateStatus, legend[status]: 1 accepted (kernel updated); "
+                       "any other value rejected, kernel kept"));
+  }
 }
 
 void write_stage(const Writer& w, const Group& stages, std::size_t i, const StageRecord& s) {
@@ -279,6 +412,13 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
   w.series(g, "u", s.u, s.steps);
   w.series(g, "u_agent", s.u_agent, s.steps);
   w.dataset(g, "cost", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N}, s.cost.data());
+  w.attr(open_dataset(g, "t"), "units", std::string("s"));
+  describe_series(w, g, "x", s.state_names, state_units(s));
+  describe_series(w, g, "x_meas", s.state_names, state_units(s));
+  describe_series(w, g, "r", s.reference_names, reference_units(s));
+  describe_series(w, g, "u", s.input_names, input_units(s.input_names));
+  describe_series(w, g, "u_agent", s.input_names, input_units(s.input_names));
+  w.attr(open_dataset(g, "cost"), "definition", std::string(kCostDefinition));
 
   write_kernel_updates(w, g, s);
   w.matrix(g, "initial_H", s.initial_H);
