@@ -22,7 +22,8 @@ bool same_outcome(const io::SummaryRow& a, const io::SummaryRow& b) {
   return a.stabilising == b.stabilising && eq(a.gain_error, b.gain_error) &&
          a.fss_entries == b.fss_entries && eq(a.tracking_rmse, b.tracking_rmse) &&
          a.interventions == b.interventions && a.fss_unfiltered == b.fss_unfiltered &&
-         a.fss_certified == b.fss_certified;
+         a.fss_certified == b.fss_certified && a.diverged == b.diverged &&
+         eq(a.sim_time, b.sim_time);
 }
 
 }  // namespace

@@ -1,5 +1,5 @@
 // scl stats SUMMARY...: per config and stage, the run count, the stabilising and FSS-entry rates
-// with 95 % Wilson score intervals, the runs with FSS steps before the first model ("unfilt.") and
+// with 95 % Wilson score intervals, the runs whose stage diverged (ended early), the runs with FSS steps before the first model ("unfilt.") and
 // with FSS steps after the filter's first certificate ("certified"), gain-error and RMSE
 // quantiles, interventions and wall time.
 #include <fmt/format.h>
@@ -56,15 +56,16 @@ void add_stats_command(CLI::App& app, Globals& globals) {
     // FSS columns count runs: with FSS steps before the first model ("unfilt."), with FSS steps
     // while the filter is active, i.e. from the first model on ("filt."), and after the
     // filter's first certificate ("certif.", a subset of "filt.").
-    fmt::print("{:<26} {:>5} {:>5} {:>22} {:>22} {:>12} {:>10} {:>12} {:>30} {:>20} {:>9} {:>12}\n", "config", "stage",
-               "runs", "stabilising [95% CI]", "FSS entry [95% CI]", "FSS unfilt.", "FSS filt.", "FSS certif.", "gain error q10/q50/q90",
+    fmt::print("{:<26} {:>5} {:>5} {:>22} {:>8} {:>22} {:>12} {:>10} {:>12} {:>30} {:>20} {:>9} {:>12}\n", "config", "stage",
+               "runs", "stabilising [95% CI]", "diverged", "FSS entry [95% CI]", "FSS unfilt.", "FSS filt.", "FSS certif.", "gain error q10/q50/q90",
                "RMSE q50 (q90)", "interv.", "wall q50 [s]");
     for (const auto& [key, rows] : groups) {
       const std::size_t n = rows.size();
-      std::size_t stab = 0, fss = 0, fss_unfiltered = 0, fss_filtered = 0, fss_certified = 0;
+      std::size_t stab = 0, diverged = 0, fss = 0, fss_unfiltered = 0, fss_filtered = 0, fss_certified = 0;
       std::vector<double> ge, rmse, wall, interv;
       for (const auto& r : rows) {
         stab += r.stabilising;
+        diverged += r.diverged;
         fss += r.fss_entries > 0;
         fss_unfiltered += r.fss_unfiltered > 0;
         fss_filtered += r.fss_entries > r.fss_unfiltered;
@@ -76,8 +77,8 @@ void add_stats_command(CLI::App& app, Globals& globals) {
       }
       const auto [s_lo, s_hi] = wilson(stab, n);
       const auto [f_lo, f_hi] = wilson(fss, n);
-      fmt::print("{:<26} {:>5} {:>5} {:>6.1f}% [{:>5.1f}, {:>5.1f}] {:>6.1f}% [{:>5.1f}, {:>5.1f}] {:>12} {:>10} {:>12} {:>9.3g} {:>9.3g} {:>9.3g} {:>10.3g} ({:>7.3g}) {:>9.0f} {:>12.4f}\n",
-                 key.first, key.second, n, 100.0 * stab / n, 100 * s_lo, 100 * s_hi, 100.0 * fss / n,
+      fmt::print("{:<26} {:>5} {:>5} {:>6.1f}% [{:>5.1f}, {:>5.1f}] {:>8} {:>6.1f}% [{:>5.1f}, {:>5.1f}] {:>12} {:>10} {:>12} {:>9.3g} {:>9.3g} {:>9.3g} {:>10.3g} ({:>7.3g}) {:>9.0f} {:>12.4f}\n",
+                 key.first, key.second, n, 100.0 * stab / n, 100 * s_lo, 100 * s_hi, diverged, 100.0 * fss / n,
                  100 * f_lo, 100 * f_hi, fss_unfiltered, fss_filtered, fss_certified, quantile(ge, 0.1), quantile(ge, 0.5), quantile(ge, 0.9),
                  quantile(rmse, 0.5), quantile(rmse, 0.9), quantile(interv, 0.5), quantile(wall, 0.5));
     }

@@ -170,7 +170,8 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
               row.stages.push_back({row.seed, static_cast<int>(s), st.stabilising, st.gain_error,
                                     st.fss_entries, st.tracking_rmse, st.wall_seconds,
                                     st.interventions, st.fss_entries_unfiltered,
-                                    st.fss_entries_certified, base.name});
+                                    st.fss_entries_certified, st.diverged, st.sim_time,
+                                    base.name});
             }
             row.ok = true;
             ++resumed;
@@ -191,10 +192,12 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
         if (!record.complete) return;  // interrupted: no file for this run
         io::write_hdf5(record, file.string());
         for (std::size_t s = 0; s < record.stages.size(); ++s) {
-          const auto& m = record.stages[s].metrics;
+          const auto& st = record.stages[s];
+          const auto& m = st.metrics;
           row.stages.push_back({row.seed, static_cast<int>(s), m.stabilising, m.gain_error,
                                 m.fss_entries, m.tracking_rmse, m.wall_seconds, m.interventions,
-                                m.fss_entries_unfiltered, m.fss_entries_certified, base.name});
+                                m.fss_entries_unfiltered, m.fss_entries_certified, m.diverged,
+                                static_cast<double>(st.steps) * st.dt, base.name});
         }
         row.ok = true;
       } catch (const std::exception& e) {

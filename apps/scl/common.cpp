@@ -47,9 +47,10 @@ std::string stage_summary(int index, const experiment::StageRecord& rec) {
   const auto& m = rec.metrics;
   const double sim = static_cast<double>(rec.steps) * rec.dt;
   return fmt::format(
-      "stage {} {}: {} rho={:.4f} gain_error={:.3g} fss_entries={} rmse={:.4g} updates={}/{} "
+      "stage {} {}: {}{} rho={:.4f} gain_error={:.3g} fss_entries={} rmse={:.4g} updates={}/{} "
       "sim={:.1f}s wall={:.3f}s{}{}",
-      index, rec.name, m.stabilising ? "stabilising" : "NOT stabilising", m.closed_loop_radius,
+      index, rec.name, m.stabilising ? "stabilising" : "NOT stabilising",
+      m.diverged ? fmt::format(", DIVERGED at t={:.2f}s", sim) : "", m.closed_loop_radius,
       m.gain_error, m.fss_entries, m.tracking_rmse, m.updates_accepted,
       m.updates_accepted + m.updates_rejected, sim, m.wall_seconds, m.note.empty() ? "" : " note: ",
       m.note);

@@ -330,6 +330,11 @@ RunSummary read_file(const std::string& file_path) {
       s.fss_entries_certified = read_integer(g.get(), where, "fss_entries_certified");
     s.tracking_rmse = read_double(g.get(), where, "tracking_rmse");
     s.wall_seconds = read_double(g.get(), where, "wall_seconds");
+    if (H5Aexists(g.get(), "diverged") > 0)
+      s.diverged = read_integer(g.get(), where, "diverged") != 0;
+    if (H5Aexists(g.get(), "steps") > 0 && H5Aexists(g.get(), "dt") > 0)
+      s.sim_time = static_cast<double>(read_integer(g.get(), where, "steps")) *
+                   read_double(g.get(), where, "dt");
     summary.stages.push_back(std::move(s));
   }
   return summary;

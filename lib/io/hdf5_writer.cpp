@@ -560,9 +560,9 @@ std::vector<unsigned char> build_summary_file(const std::vector<SummaryRow>& row
     const Group root{checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"), "/"};
     const auto n = static_cast<hsize_t>(rows.size());
     std::vector<std::uint64_t> seed;
-    std::vector<std::int32_t> stage, stabilising;
+    std::vector<std::int32_t> stage, stabilising, diverged;
     std::vector<std::int64_t> fss, interventions, fss_unfiltered, fss_certified;
-    std::vector<double> gain, rmse, wall;
+    std::vector<double> gain, rmse, wall, sim_time;
     std::vector<std::string> config;
     for (const auto& r : rows) {
       seed.push_back(r.seed);
@@ -575,6 +575,8 @@ std::vector<unsigned char> build_summary_file(const std::vector<SummaryRow>& row
       gain.push_back(r.gain_error);
       rmse.push_back(r.tracking_rmse);
       wall.push_back(r.wall_seconds);
+      diverged.push_back(r.diverged ? 1 : 0);
+      sim_time.push_back(r.sim_time);
       config.push_back(r.config);
     }
     w.dataset(root, "seed", H5T_STD_U64LE, H5T_NATIVE_UINT64, {n}, seed.data());
@@ -587,6 +589,8 @@ std::vector<unsigned char> build_summary_file(const std::vector<SummaryRow>& row
     w.dataset(root, "interventions", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, interventions.data());
     w.dataset(root, "fss_unfiltered", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, fss_unfiltered.data());
     w.dataset(root, "fss_certified", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, fss_certified.data());
+    w.dataset(root, "diverged", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, diverged.data());
+    w.dataset(root, "sim_time", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, sim_time.data());
     w.attr(root, "config_per_row", config);
   }
   return take_image(file);

@@ -56,6 +56,8 @@ struct StageSummary {
   long long fss_entries_certified{0};
   double tracking_rmse{0.0};
   double wall_seconds{0.0};
+  bool diverged{false};  ///< false in files written before this attribute
+  double sim_time{0.0};  ///< s, steps · dt
 };
 
 /// What read_summary returns; `complete` is false for an interrupted run.

@@ -17,17 +17,19 @@ struct SummaryRow {
   std::int64_t interventions{0};
   std::int64_t fss_unfiltered{0};  ///< FSS steps with no filter active (before the first model)
   std::int64_t fss_certified{0};   ///< FSS steps after the filter's first certificate
+  bool diverged{false};  ///< the state diverged and the stage ended early (see sim_time)
+  double sim_time{0.0};  ///< s simulated in the stage (steps · dt)
   std::string config;
 };
 
 /// Column names, in file order; the first seven are the contract of issue 2.
 inline const char* kSummaryHeader =
     "seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds,interventions,fss_unfiltered,"
-    "fss_certified,config";
+    "fss_certified,diverged,sim_time,config";
 
 /// Writes the rows atomically (temporary + rename). @throws RunError.
 void write_summary_csv(const std::vector<SummaryRow>& rows, const std::string& path);
-/// Reads a summary.csv (the seven- and nine-column forms of earlier versions too).
+/// Reads a summary.csv (the seven-, nine- and eleven-column forms of earlier versions too).
 /// @throws InputError "path:line: ..." on a malformed file.
 std::vector<SummaryRow> read_summary_csv(const std::string& path);
 

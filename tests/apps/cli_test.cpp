@@ -311,3 +311,77 @@ TEST_CASE("--emit-slurm writes a job array and a dependent merge (run by a stand
   REQUIRE(run("sweep " + cfg + " --runs 6 -q --out " + (d / "local").string()).code == 0);
   CHECK(strip_wall(read_file(out / "summary.csv")) == strip_wall(read_file(d / "local" / "summary.csv")));
 }
+
+namespace {
+
+/// Output of a shell command line (stdout and whatever it redirects there) and its exit code.
+Result capture(const std::string& cmd) {
+  FILE* pipe = popen(cmd.c_str(), "r");
+  REQUIRE(pipe != nullptr);
+  std::string out;
+  char buf[4096];
+  while (std::size_t n = fread(buf, 1, sizeof buf, pipe)) out.append(buf, n);
+  const int status = pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+/// An unstable first-order plant (pole at +5/s) tracking a sinusoid with an expensive input:
+/// at γ = 0.8 and dt = 0.01 s (a 0.05 s horizon) the discounted optimum barely acts,
+/// ρ(A_d − B_d K*) ≈ e^{0.05} > 1; at γ = 0.9999 it stabilises.
+std::string unstable_lti_config(const fs::path& dir, double discount, double duration = 1.0) {
+  return write_file(dir / ("unstable_" + std::to_string(discount) + ".yaml"), R"(name: unstable_lti
+stages:
+  - name: lti
+    dt: 0.01
+    duration: )" + std::to_string(duration) + R"(
+    plant: {type: lti, A: [[5.0]], B: [[1.0]], states: [x0], inputs: [u0]}
+    reference:
+      - {name: ref, amplitude: 0.1, frequency: 1.0, unit: rad/s}
+    agent: {inputs: [u0], algorithm: vi, discount: )" + std::to_string(discount) + R"(}
+    task:
+      errors:
+        - {state: x0, reference: ref, weight: 1}
+      input_weight: 100
+    initial_state:
+      - {states: [x0], range: [-0.1, 0.1]}
+)");
+}
+
+}  // namespace
+
+TEST_CASE("a diverged stage is marked diverged in summary.csv and the summary line", "[apps]") {
+  const auto dir = temp_dir("diverged");
+  const std::string cfg = unstable_lti_config(dir, 0.8, 20.0);
+  const auto res = run("run " + cfg + " --out " + (dir / "r.h5").string());
+  INFO(res.output);
+  REQUIRE(res.code == 0);
+  CHECK(res.output.find(" DIVERGED at t=") != std::string::npos);
+  REQUIRE(run("sweep " + cfg + " --runs 2 -q --out " + (dir / "s").string()).code == 0);
+  const std::string csv = read_file(dir / "s" / "summary.csv");
+  INFO(csv);
+  std::stringstream in(csv);
+  std::string header, line;
+  std::getline(in, header);
+  CHECK(header ==
+        "seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds,interventions,"
+        "fss_unfiltered,fss_certified,diverged,sim_time,config");
+  int rows = 0;
+  while (std::getline(in, line)) {
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    for (std::string c; std::getline(ss, c, ',');) f.push_back(c);
+    REQUIRE(f.size() == 13);
+    CHECK(f[10] == "1");                 // diverged
+    CHECK(std::stod(f[11]) < 20.0);     // sim_time: the stage ended early
+    CHECK(std::stod(f[11]) > 0.0);
+    ++rows;
+  }
+  CHECK(rows == 2);
+  const auto stats = run("stats " + (dir / "s").string());
+  INFO(stats.output);
+  CHECK(stats.code == 0);
+  CHECK(stats.output.find("diverged") != std::string::npos);
+  // The merged summary keeps the columns.
+  REQUIRE(run("merge " + (dir / "s").string() + " --out " + (dir / "m").string()).code == 0);
+  CHECK(strip_wall(read_file(dir / "m" / "summary.csv")) == strip_wall(csv));
+}

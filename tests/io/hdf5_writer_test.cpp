@@ -418,7 +418,10 @@ TEST_CASE("read_summary returns the stage metrics", "[io]") {
   CHECK(a.interventions == 5000000000LL);
   CHECK(a.tracking_rmse == 0.25);
   CHECK(a.wall_seconds == 1.5);
+  CHECK_FALSE(a.diverged);
+  CHECK(a.sim_time == Approx(4 * 0.01));  // steps · dt
   CHECK(summary.stages[1].name == "b (ρ)");
+  CHECK(summary.stages[1].diverged);
   CHECK_FALSE(summary.stages[1].stabilising);
   CHECK(summary.stages[1].wall_seconds == 0.75);
 }

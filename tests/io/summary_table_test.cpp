@@ -29,12 +29,16 @@ TEST_CASE("summary.csv round-trips every column", "[io]") {
   a.interventions = 99;
   a.fss_unfiltered = 5;
   a.fss_certified = 3;
+  a.diverged = true;
+  a.sim_time = 73.99;
   a.config = "safe_curriculum";
   io::SummaryRow b = a;
   b.seed = 2;
   b.stabilising = false;
   b.fss_unfiltered = 0;
   b.fss_certified = 0;
+  b.diverged = false;
+  b.sim_time = 50.0;
   const std::string path = temp_path("roundtrip.csv");
   io::write_summary_csv({a, b}, path);
   const auto rows = io::read_summary_csv(path);
@@ -48,21 +52,29 @@ TEST_CASE("summary.csv round-trips every column", "[io]") {
   CHECK(rows[0].interventions == 99);
   CHECK(rows[0].fss_unfiltered == 5);
   CHECK(rows[0].fss_certified == 3);
+  CHECK(rows[0].diverged);
+  CHECK(rows[0].sim_time == Approx(73.99).epsilon(1e-12));
   CHECK(rows[0].config == "safe_curriculum");
+  CHECK_FALSE(rows[1].diverged);
+  CHECK(rows[1].sim_time == 50.0);
   CHECK_FALSE(rows[1].stabilising);
   CHECK(rows[1].fss_certified == 0);
 }
 
-TEST_CASE("summary.csv of earlier versions (7 and 9 columns) is read; other widths are not", "[io]") {
+TEST_CASE("summary.csv of earlier versions (7, 9 and 11 columns) is read; other widths are not", "[io]") {
   const std::string path = temp_path("legacy.csv");
   {
     std::ofstream f(path);
     f << "seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds,interventions,config\n"
       << "1,0,1,0.5,0,0.1,0.2,4,flat\n"
-      << "2,0,0,0.5,3,0.1,0.2\n";
+      << "2,0,0,0.5,3,0.1,0.2\n"
+      << "3,0,1,0.5,2,0.1,0.2,4,1,1,flat\n";
   }
   const auto rows = io::read_summary_csv(path);
-  REQUIRE(rows.size() == 2);
+  REQUIRE(rows.size() == 3);
+  CHECK(rows[2].fss_certified == 1);
+  CHECK_FALSE(rows[2].diverged);  // before the diverged column: unknown, read as 0
+  CHECK(rows[2].config == "flat");
   CHECK(rows[0].interventions == 4);
   CHECK(rows[0].config == "flat");
   CHECK(rows[0].fss_certified == 0);
