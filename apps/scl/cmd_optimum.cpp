@@ -7,6 +7,7 @@
 #include "commands.hpp"
 #include "common.hpp"
 #include "experiment/stage_runner.hpp"
+#include "optimum_check.hpp"
 
 namespace scl::app {
 
@@ -64,6 +65,7 @@ void add_optimum_command(CLI::App& app, Globals& globals) {
     }
     out += "\n  ]\n}\n";
     fmt::print("{}", out);
+    for (const auto& w : unstabilising_optimum_warnings(spec)) eprint("scl optimum: {}\n", w);
     globals.exit_code = kOk;
   });
 }

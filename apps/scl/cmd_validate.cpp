@@ -1,7 +1,10 @@
 #include <fmt/format.h>
 
+#include <cstdio>
+
 #include "commands.hpp"
 #include "common.hpp"
+#include "optimum_check.hpp"
 
 namespace scl::app {
 
@@ -14,6 +17,8 @@ void add_validate_command(CLI::App& app, Globals& globals) {
   cmd->callback([config, sets, &globals]() {
     const auto spec = load_spec(*config, *sets, std::nullopt);
     fmt::print("{}", spec.resolved_yaml);
+    std::fflush(stdout);  // the resolved config first, then the warnings
+    for (const auto& w : unstabilising_optimum_warnings(spec)) eprint("scl validate: {}\n", w);
     globals.exit_code = kOk;
   });
 }

@@ -325,6 +325,11 @@ Result capture(const std::string& cmd) {
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
 }
 
+/// `scl ARGS`, its stderr only.
+Result run_stderr(const std::string& args) {
+  return capture(std::string(SCL_BINARY) + " " + args + " 2>&1 >/dev/null");
+}
+
 /// An unstable first-order plant (pole at +5/s) tracking a sinusoid with an expensive input:
 /// at γ = 0.8 and dt = 0.01 s (a 0.05 s horizon) the discounted optimum barely acts,
 /// ρ(A_d − B_d K*) ≈ e^{0.05} > 1; at γ = 0.9999 it stabilises.
@@ -348,6 +353,41 @@ stages:
 }
 
 }  // namespace
+
+TEST_CASE("optimum and validate warn when the discounted K* does not stabilise the plant", "[apps]") {
+  const auto dir = temp_dir("discount");
+  const std::string bad = unstable_lti_config(dir, 0.8);
+  for (const std::string cmd : {"optimum ", "validate "}) {
+    const auto res = run(cmd + bad);
+    INFO(cmd << res.output);
+    CHECK(res.code == 0);
+    CHECK(res.output.find("warning: stage 0 (lti): the discounted optimum K* does not stabilise") !=
+          std::string::npos);
+    CHECK(res.output.find("horizon dt/(1 - gamma) is 0.05 s") != std::string::npos);
+  }
+  const std::string good = unstable_lti_config(dir, 0.9999);
+  for (const std::string cmd : {"optimum ", "validate "}) {
+    const auto res = run(cmd + good);
+    INFO(cmd << res.output);
+    CHECK(res.code == 0);
+    CHECK(res.output.find("warning") == std::string::npos);
+  }
+}
+
+TEST_CASE("no stability warning on any shipped config", "[apps]") {
+  int configs = 0;
+  for (const auto& e : fs::recursive_directory_iterator(kSource + "/configs")) {
+    if (e.path().extension() != ".yaml") continue;
+    ++configs;
+    for (const std::string cmd : {"optimum ", "validate "}) {
+      const Result res = run_stderr(cmd + e.path().string());
+      INFO(cmd << e.path() << "\n" << res.output);
+      CHECK(res.code == 0);
+      CHECK(res.output.empty());  // stderr only: nothing at all
+    }
+  }
+  CHECK(configs >= 9);
+}
 
 TEST_CASE("a diverged stage is marked diverged in summary.csv and the summary line", "[apps]") {
   const auto dir = temp_dir("diverged");

@@ -1,0 +1,18 @@
+#pragma once
+// Whether each stage's discounted optimum K* stabilises the true plant (`scl optimum`,
+// `scl validate` warn when it does not).
+#include <string>
+#include <vector>
+
+#include "experiment/spec.hpp"
+
+namespace scl::app {
+
+/// One message per stage whose discounted optimum K* (DARE of the true model with the stage's
+/// γ, the supervisor's rows closed in) leaves the true plant unstable: ρ(A − B K*) ≥ 1. γ is per
+/// step, so a small γ at a small dt is a short horizon (γ = 0.8 at dt = 0.01 s: dt/(1 − γ) =
+/// 0.05 s) over which an unstable mode costs little. Stages whose DARE fails give no message
+/// (`scl optimum` reports them). Empty when every optimum stabilises.
+std::vector<std::string> unstabilising_optimum_warnings(const experiment::RunSpec& spec);
+
+}  // namespace scl::app
