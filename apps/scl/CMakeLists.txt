@@ -1,9 +1,14 @@
-# The default experiment and the benchmark configs are compiled into the binary so `scl` and
-# `scl bench` work from any directory.
-set(SCL_EMBEDDED_CONFIGS
-  msd/one_mass msd/flat_online msd/flat_offline msd/curriculum msd/curriculum_noise
-  msd/safe_curriculum
-  quadrotor/flat quadrotor/curriculum)
+# Every config under configs/ is compiled into the binary, so `scl run msd/flat_online` (and `scl`,
+# `scl bench`) work from any directory. A glob, unlike the source lists: a new config must not be
+# left out by forgetting a list (tests/apps/cli_test.cpp checks every file is built in).
+file(GLOB_RECURSE config_files CONFIGURE_DEPENDS RELATIVE ${PROJECT_SOURCE_DIR}/configs
+  ${PROJECT_SOURCE_DIR}/configs/*.yaml)
+list(SORT config_files)
+set(SCL_EMBEDDED_CONFIGS "")
+foreach(f ${config_files})
+  string(REGEX REPLACE "\\.yaml$" "" cfg "${f}")
+  list(APPEND SCL_EMBEDDED_CONFIGS ${cfg})
+endforeach()
 set(SCL_DEFAULT_CONFIG msd/safe_curriculum)
 set(embedded_cpp ${CMAKE_CURRENT_BINARY_DIR}/embedded_configs.cpp)
 set(entries "")

@@ -325,6 +325,11 @@ Result capture(const std::string& cmd) {
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
 }
 
+/// `scl ARGS` run from `dir` (stdout and stderr).
+Result run_in(const fs::path& dir, const std::string& args) {
+  return capture("cd '" + dir.string() + "' && " + std::string(SCL_BINARY) + " " + args + " 2>&1");
+}
+
 /// `scl ARGS`, its stderr only.
 Result run_stderr(const std::string& args) {
   return capture(std::string(SCL_BINARY) + " " + args + " 2>&1 >/dev/null");
@@ -387,6 +392,23 @@ TEST_CASE("no stability warning on any shipped config", "[apps]") {
     }
   }
   CHECK(configs >= 9);
+}
+
+TEST_CASE("every config under configs/ is built into the binary", "[apps]") {
+  const auto dir = temp_dir("embedded");  // no configs/ here: names resolve to built-ins only
+  const fs::path configs = kSource + "/configs";
+  int count = 0;
+  for (const auto& e : fs::recursive_directory_iterator(configs)) {
+    if (e.path().extension() != ".yaml") continue;
+    const std::string name = fs::relative(e.path(), configs).replace_extension().string();
+    const auto built_in = run_in(dir, "validate " + name);
+    const auto file = run("validate " + e.path().string());
+    INFO(name << "\n" << built_in.output);
+    CHECK(built_in.code == 0);
+    CHECK(built_in.output == file.output);  // the text built in is the file's
+    ++count;
+  }
+  CHECK(count >= 9);
 }
 
 TEST_CASE("a diverged stage is marked diverged in summary.csv and the summary line", "[apps]") {
