@@ -39,7 +39,6 @@ def load_sweep(directory, runs=True):
     `dt`, `steps`, `closed_loop_radius`, `updates_accepted`, `updates_rejected`, `optimum_ok`,
     `diverged` (when summary.csv lacks it) and `note`; NaN where a file is missing (a sweep whose
     run files were deleted keeps its summary)."""
-    import h5py
     import pandas as pd
 
     from .run import _scalar, _text
@@ -56,33 +55,43 @@ def load_sweep(directory, runs=True):
         name = str(config).replace("/", "_")
         candidates = [os.path.join(base, "%s-seed%d.h5" % (config, seed)),
                       os.path.join(base, "%s-seed%d.h5" % (name, seed))]
-        candidates += glob.glob(os.path.join(base, "*-seed%d.h5" % seed))
-        file = next((c for c in candidates if os.path.isfile(c)), None)
-        if file is None:
-            continue
-        try:
-            with h5py.File(file, "r") as f:
-                if _text(f.attrs.get("config_name", "")) not in ("", str(config)):
-                    continue
-                common = {"config": config, "seed": seed, "file": file,
-                          "scl_version": _text(f.attrs.get("scl_version", "")),
-                          "complete": _scalar(f.attrs.get("complete"))}
-                for key in sorted(f.get("stages", {}).keys(), key=lambda k: int(k)):
-                    at = f["stages"][key].attrs
-                    row = dict(common, stage=int(key))
-                    for c in _RUN_COLUMNS:
-                        if c in at:
-                            v = at[c]
-                            row["stage_name" if c == "name" else c] = (
-                                _text(v) if c in ("name", "note") else _scalar(v))
-                    meta.append(row)
-        except OSError:
-            continue
+        candidates += sorted(glob.glob(os.path.join(base, "*-seed%d.h5" % seed)))
+        for file in dict.fromkeys(c for c in candidates if os.path.isfile(c)):
+            rows = _stage_rows(file, config, seed, _text, _scalar)
+            if rows is not None:  # this config's file (another config's may share the seed)
+                meta.extend(rows)
+                break
     if not meta:
         return df
     m = pd.DataFrame(meta)
     m = m[[c for c in m.columns if c in ("config", "seed", "stage") or c not in df.columns]]
     return df.merge(m, on=["config", "seed", "stage"], how="left")
+
+
+def _stage_rows(file, config, seed, _text, _scalar):
+    """One dict per stage of `file`, or None if it is not readable or of another config."""
+    import h5py
+
+    try:
+        with h5py.File(file, "r") as f:
+            if _text(f.attrs.get("config_name", "")) not in ("", str(config)):
+                return None
+            common = {"config": config, "seed": seed, "file": file,
+                      "scl_version": _text(f.attrs.get("scl_version", "")),
+                      "complete": _scalar(f.attrs.get("complete"))}
+            rows = []
+            for key in sorted(f.get("stages", {}).keys(), key=lambda k: int(k)):
+                at = f["stages"][key].attrs
+                row = dict(common, stage=int(key))
+                for c in _RUN_COLUMNS:
+                    if c in at:
+                        v = at[c]
+                        row["stage_name" if c == "name" else c] = (
+                            _text(v) if c in ("name", "note") else _scalar(v))
+                rows.append(row)
+            return rows
+    except OSError:
+        return None
 
 
 def rates(df, column="stabilising", by=("config", "stage"), z=Z95):

@@ -151,6 +151,16 @@ class LoadSweep(unittest.TestCase):
         self.assertEqual(len(df), 12)
         self.assertEqual(int(df["file"].isna().sum()), 3)
 
+    def test_another_configs_file_is_not_joined(self):
+        other = os.path.join(self.tmp, "mixed")
+        shutil.copytree(self.dir, other)
+        os.remove(os.path.join(other, "curriculum-seed1.h5"))
+        scl("run", "msd/one_mass", "--seed", "1", "--set", "stages[0].duration=1",
+            "--out", os.path.join(other, "one_mass-seed1.h5"))
+        df = sr.load_sweep(other)
+        self.assertTrue(df[df["seed"] == 1]["file"].isna().all())
+        self.assertTrue(df[df["seed"] == 2]["file"].notna().all())
+
     def test_rates_with_wilson_intervals(self):
         r = sr.rates(sr.load_sweep(self.dir))
         self.assertEqual(list(r["stage"]), [0, 1, 2])
