@@ -1,7 +1,7 @@
 // scl stats SUMMARY...: per config and stage, the run count, the stabilising and FSS-entry rates
-// with 95 % Wilson score intervals, the runs whose stage diverged (ended early), the runs with FSS steps before the first model ("unfilt.") and
-// with FSS steps after the filter's first certificate ("certified"), gain-error and RMSE
-// quantiles, interventions and wall time.
+// with 95 % Wilson score intervals, the runs whose stage diverged (ended early), the runs with FSS
+// steps before the first model ("unfilt.") and with FSS steps after the filter's first certificate
+// ("certified"), gain-error and RMSE quantiles, interventions and wall time.
 #include <fmt/format.h>
 
 #include <algorithm>
