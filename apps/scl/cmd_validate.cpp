@@ -1,8 +1,11 @@
 #include <fmt/format.h>
 
+#include <cstdio>
+
 #include "commands.hpp"
 #include "common.hpp"
 #include "experiment/memory_estimate.hpp"
+#include "optimum_check.hpp"
 
 namespace scl::app {
 
@@ -22,6 +25,8 @@ void add_validate_command(CLI::App& app, Globals& globals) {
     fmt::print("{}# memory estimate: {} bytes ({}) per run; limit {}{}\n", spec.resolved_yaml, need,
                experiment::format_bytes(need), experiment::format_bytes(limit),
                need > limit ? ": over the limit, scl run and sweep refuse it" : "");
+    std::fflush(stdout);  // the resolved config first, then the warnings
+    for (const auto& w : unstabilising_optimum_warnings(spec)) eprint("scl validate: {}\n", w);
     globals.exit_code = kOk;
   });
 }

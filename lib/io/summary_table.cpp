@@ -15,9 +15,10 @@ namespace scl::io {
 void write_summary_csv(const std::vector<SummaryRow>& rows, const std::string& path) {
   std::string text = std::string(kSummaryHeader) + "\n";
   for (const auto& r : rows)
-    fmt::format_to(std::back_inserter(text), "{},{},{},{:.10g},{},{:.10g},{:.6f},{},{},{},{}\n", r.seed,
-                   r.stage, r.stabilising ? 1 : 0, r.gain_error, r.fss_entries, r.tracking_rmse,
-                   r.wall_seconds, r.interventions, r.fss_unfiltered, r.fss_certified, r.config);
+    fmt::format_to(std::back_inserter(text), "{},{},{},{:.10g},{},{:.10g},{:.6f},{},{},{},{},{:.10g},{}\n",
+                   r.seed, r.stage, r.stabilising ? 1 : 0, r.gain_error, r.fss_entries,
+                   r.tracking_rmse, r.wall_seconds, r.interventions, r.fss_unfiltered,
+                   r.fss_certified, r.diverged ? 1 : 0, r.sim_time, r.config);
   detail::write_file_atomically(path, text.data(), text.size(), "summary");
 }
 
@@ -33,15 +34,16 @@ std::vector<SummaryRow> read_summary_csv(const std::string& path) {
     std::vector<std::string> f;
     std::stringstream ss(line);
     for (std::string cell; std::getline(ss, cell, ',');) f.push_back(cell);
-    if (f.size() != 7 && f.size() != 9 && f.size() != 11)
-      throw InputError(fmt::format("{}:{}: expected 7, 9 or 11 columns, got {}", path, number, f.size()));
+    if (f.size() != 7 && f.size() != 9 && f.size() != 11 && f.size() != 13)
+      throw InputError(fmt::format("{}:{}: expected 7, 9, 11 or 13 columns, got {}", path, number, f.size()));
     // Every cell whole: "1x" or "0.01abc" is an error, not 1 or 0.01; counts are >= 0.
     const auto bad = [&](std::size_t column, const char* expected) {
       static const char* kNames[] = {"seed",          "stage",          "stabilising",
                                      "gain_error",    "fss_entries",    "tracking_rmse",
                                      "wall_seconds",  "interventions",  "fss_unfiltered",
-                                     "fss_certified", "config"};
-      const std::size_t named = f.size() == 9 && column == 8 ? 10 : column;
+                                     "fss_certified", "diverged",       "sim_time",
+                                     "config"};
+      const std::size_t named = column + 1 == f.size() && f.size() > 7 ? 12 : column;
       return InputError(fmt::format("{}:{}: column {} ({}): expected {}, got \"{}\"", path, number,
                                     column + 1, kNames[named], expected, f[column]));
     };
@@ -76,9 +78,14 @@ std::vector<SummaryRow> read_summary_csv(const std::string& path) {
     r.tracking_rmse = real(5);
     r.wall_seconds = real(6);
     if (f.size() >= 9) r.interventions = count(7);
-    if (f.size() == 11) {
+    if (f.size() >= 11) {
       r.fss_unfiltered = count(8);
       r.fss_certified = count(9);
+    }
+    if (f.size() == 13) {
+      if (f[10] != "0" && f[10] != "1") throw bad(10, "0 or 1");
+      r.diverged = f[10] == "1";
+      r.sim_time = real(11);
     }
     if (f.size() >= 9) {
       r.config = f.back();
