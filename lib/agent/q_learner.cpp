@@ -98,6 +98,8 @@ QLearner::QLearner(const LearnerOptions& options, Eigen::Index nx, Eigen::Index 
     }
     qr_sq_ = Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(nc_, nc_);
     null_full_.resize(nc_, nc_);
+    H_saved_.resize(d_, d_);
+    K_saved_.resize(ma_, nx_);
   }
   HZn_.resize(d_);
   null_.resize(nc_, nc_);
@@ -373,6 +375,15 @@ UpdateOutcome QLearner::solve_all_data() {
     out.status = UpdateStatus::kNonFinite;
     return out;
   }
+  // An update is all its sweeps or none: a failing sweep restores the kernel it started from.
+  H_saved_ = H_;
+  K_saved_ = K_;
+  const double c_saved = c_;
+  const auto restore = [&] {
+    H_ = H_saved_;
+    K_ = K_saved_;
+    c_ = c_saved;
+  };
   for (int sweep = 0; sweep < options_.sweeps; ++sweep) {
     const bool vi = options_.algorithm == Algorithm::kValueIteration;
     // VI keeps the matrix A1 across sweeps (only the target changes); PI's depends on K.
@@ -417,16 +428,19 @@ UpdateOutcome QLearner::solve_all_data() {
     out.rank = rank;
     if (rank == 0) {
       out.status = UpdateStatus::kRankDeficient;
+      restore();
       return out;
     }
     const auto& R = qr_sq_.matrixR();
     out.condition = std::abs(R(0, 0)) / std::abs(R(rank - 1, rank - 1));
     if (!(out.condition <= options_.max_condition)) {
       out.status = UpdateStatus::kIllConditioned;
+      restore();
       return out;
     }
     if (rank < nc_ && null_space_touches_policy(qr_sq_, rank)) {
       out.status = UpdateStatus::kRankDeficient;
+      restore();
       return out;
     }
     if (vi) {
@@ -452,7 +466,10 @@ UpdateOutcome QLearner::solve_all_data() {
     h_ += h_prev_;
     h_.array() *= scale_.array();
     accept_candidate(&out);
-    if (!out.updated()) return out;
+    if (!out.updated()) {
+      restore();
+      return out;
+    }
   }
   return out;
 }

@@ -182,7 +182,7 @@ class QLearner {
   Eigen::MatrixXd A1_, A2_, sys_, G_, Mpi_;
   Eigen::VectorXd bc_, psi_sq_, psi_, reg_, phix_, W_, X_prev_, X_next_prev_, g_, row_scale_,
       sys_rhs_;
-  Eigen::MatrixXd SHS_, HS_, null_full_;
+  Eigen::MatrixXd SHS_, HS_, null_full_, H_saved_, K_saved_;
   bool chained_{false};
   bool first_update_done_{false};  ///< X_next_prev_ holds the previous transition's X'
   Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr_sq_;

@@ -343,15 +343,16 @@ TEST_CASE("merge of 4 shards totalling 30000 rows equals the unsharded summary",
   const auto dir = temp_dir("merge");
   const std::string header =
       "seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds,interventions,"
-      "fss_unfiltered,fss_certified,config\n";
+      "fss_unfiltered,fss_certified,diverged,sim_time,config\n";
   std::string all = header;
   std::vector<std::string> shards(4, header);
   for (int seed = 1; seed <= 10000; ++seed)
     for (int stage = 0; stage < 3; ++stage) {
       char line[256];
-      std::snprintf(line, sizeof line, "%d,%d,%d,%.10g,%d,%.10g,%.6f,%d,%d,%d,curriculum\n", seed,
-                    stage, (seed + stage) % 3 != 0, 1.0 / seed, seed % 7,
-                    0.001 * stage + 1e-6 * seed, 0.5, seed % 11, seed % 5, seed % 2);
+      std::snprintf(line, sizeof line, "%d,%d,%d,%.10g,%d,%.10g,%.6f,%d,%d,%d,%d,%.10g,curriculum\n",
+                    seed, stage, (seed + stage) % 3 != 0, 1.0 / seed, seed % 7,
+                    0.001 * stage + 1e-6 * seed, 0.5, seed % 11, seed % 5, seed % 2,
+                    seed % 13 == 0, 50.0 - (seed % 13 == 0 ? 0.01 * (seed % 100) : 0.0));
       all += line;
       shards[static_cast<std::size_t>((seed - 1) / 2500)] += line;
     }
@@ -479,7 +480,7 @@ TEST_CASE("stats and merge reject summary.csv cells with trailing garbage or neg
   const auto dir = temp_dir("csv");
   const std::string header =
       "seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds,interventions,"
-      "fss_unfiltered,fss_certified,config\n";
+      "fss_unfiltered,fss_certified,diverged,sim_time,config\n";
   const std::vector<std::pair<std::string, std::string>> cases = {
       {"1x,0,1,0.01,0,0.1,0.5,0,0,0,c", "column 1 (seed)"},
       {"1,0,1,0.01abc,0,0.1,0.5,0,0,0,c", "column 4 (gain_error)"},
