@@ -1,0 +1,105 @@
+// Learning under measurement noise on plants nobody tuned for (issue 16): seeded random
+// open-loop-unstable LTI plants, σ = 1e-3 on every measured state, the all-data estimator.
+#include <catch2/catch.hpp>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "common/rng.hpp"
+#include "experiment/stage_runner.hpp"
+
+using namespace scl;
+using namespace scl::experiment;
+
+namespace {
+// The generator: n in 3..6 states, m in 1..min(3, n) inputs, A with normal entries shifted so
+// that its rightmost eigenvalue has real part uniform in [0.1, 1] /s (unstable), B normal.
+// A plant whose controllability matrix is numerically rank deficient is drawn again (none of
+// the 20 below is); nothing else is filtered.
+struct Generated {
+  Eigen::MatrixXd A, B;
+  double rightmost{0.0};
+};
+
+Generated generate(Rng& rng) {
+  for (;;) {
+    const int n = 3 + static_cast<int>(rng.uniform(0.0, 4.0));
+    const int m = std::min(n, 1 + static_cast<int>(rng.uniform(0.0, 3.0)));
+    Generated g{Eigen::MatrixXd(n, n), Eigen::MatrixXd(n, m)};
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j < n; ++j) g.A(i, j) = rng.normal();
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j < m; ++j) g.B(i, j) = rng.normal();
+    const double re = g.A.eigenvalues().real().maxCoeff();
+    g.rightmost = rng.uniform(0.1, 1.0);
+    g.A -= (re - g.rightmost) * Eigen::MatrixXd::Identity(n, n);
+    Eigen::MatrixXd C(n, n * m);
+    Eigen::MatrixXd AkB = g.B;
+    for (int k = 0; k < n; ++k, AkB = g.A * AkB) C.middleCols(k * m, m) = AkB;
+    const Eigen::JacobiSVD<Eigen::MatrixXd> svd(C);
+    const auto& s = svd.singularValues();
+    if (s(s.size() - 1) > 1e-6 * s(0)) return g;
+  }
+}
+
+// Data budget: 20 offline episodes of 3 s at dt = 0.02 s (3000 transitions), x0 uniform in
+// [−1, 1] per state, excitation N(0, 1) on every input. Q = I, R = I, γ = 0.995 (a 4 s
+// horizon). VI from H0 = I (K0 = 0, the open loop): the first update after 20 (d(d+1)/2 + 1)
+// transitions, then one per episode, each 100 sweeps on all the data so far. Measured with
+// other schedules (same plants): an update every 3 (d(d+1)/2 + 1) transitions with 100 sweeps,
+// plants 0, 2 and 3 diverge (early estimates from few data drive the unstable plant away); with
+// one sweep per update 14 of 20 stabilise, median gain error 0.56 (VI is far from converged).
+StageSpec noisy_stage(const Generated& g) {
+  StageSpec s;
+  s.name = "generated";
+  s.dt = 0.02;
+  s.duration = 3.0;
+  s.episodes = 20;
+  plant::LtiParams lti;
+  lti.A = g.A;
+  lti.B = g.B;
+  s.plant = lti;
+  for (Eigen::Index i = 0; i < g.A.rows(); ++i) s.task.errors.push_back({"x" + std::to_string(i), "", 1.0});
+  for (Eigen::Index j = 0; j < g.B.cols(); ++j) s.task.agent_inputs.push_back("u" + std::to_string(j));
+  s.task.input_weight = {1.0};
+  s.task.discount = 0.995;
+  s.learner.algorithm = agent::Algorithm::kValueIteration;
+  s.learner.estimator = agent::Estimator::kAllData;
+  s.learner.sample_factor = 20;  // the first update after 20 (d(d+1)/2 + 1) transitions
+  s.learner.update_every = 150;  // then one per episode
+  s.learner.sweeps = 100;
+  s.excitation = signal::GaussianExcitation{{0.0}, {1.0}};
+  s.noise.std = {1e-3};
+  s.initial_state = {{{"*"}, -1.0, 1.0}};
+  return s;
+}
+}  // namespace
+
+TEST_CASE("20 generated unstable plants with measurement noise: K* learned from 60 s of data",
+          "[experiment][noise]") {
+  Rng rng(20261217);
+  int stabilising = 0;
+  std::vector<double> errors;
+  for (int plant = 0; plant < 20; ++plant) {
+    const Generated g = generate(rng);
+    StageContext ctx;
+    ctx.seed = 1000 + static_cast<std::uint64_t>(plant);
+    const StageRecord rec = run_stage(noisy_stage(g), ctx);
+    INFO("plant " << plant << ": n " << g.A.rows() << ", m " << g.B.cols() << ", rightmost "
+                  << g.rightmost << "/s, gain error " << rec.metrics.gain_error << ", "
+                  << rec.metrics.note);
+    REQUIRE(rec.metrics.optimum_ok);
+    CHECK_FALSE(rec.metrics.diverged);
+    stabilising += rec.metrics.stabilising;
+    errors.push_back(rec.metrics.gain_error);
+  }
+  std::sort(errors.begin(), errors.end());
+  const double median = 0.5 * (errors[9] + errors[10]);
+  INFO("stabilising " << stabilising << "/20, median gain error " << median << ", worst "
+                      << errors.back());
+  CHECK(stabilising >= 19);  // >= 95 %
+  CHECK(median <= 5e-2);
+}
