@@ -47,14 +47,11 @@ void add_optimum_command(CLI::App& app, Globals& globals) {
     std::string out = "{\n  \"config\": \"" + spec.name + "\",\n  \"stages\": [";
     for (std::size_t i = 0; i < spec.stages.size(); ++i) {
       const auto& st = spec.stages[i];
-      const auto model = experiment::build_plant(st.plant, st.dt);
-      const signal::Reference ref(st.reference, st.dt);
-      const auto task = agent::make_lqt_task(model, ref, st.task);
-      std::string note;
-      const Eigen::MatrixXd Ks = experiment::supervisor_gain(st.supervisor, task, &note);
-      const auto opt = agent::lqt_optimum(task, Ks);
-      const double rho = opt.ok() ? agent::closed_loop_radius(task, agent::full_gain(task, opt.K, Ks))
-                                  : std::nan("");
+      const StageOptimum so = stage_optimum(st);
+      const auto& task = so.task;
+      const auto& opt = so.optimum;
+      const std::string& note = so.note;
+      const double rho = so.radius;
       out += fmt::format(
           "{}\n    {{\"index\": {}, \"name\": \"{}\", \"ok\": {}, \"message\": \"{}\", "
           "\"state_and_reference_names\": {}, \"agent_inputs\": {}, \"K\": {}, "

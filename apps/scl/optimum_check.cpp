@@ -9,20 +9,26 @@
 
 namespace scl::app {
 
+StageOptimum stage_optimum(const experiment::StageSpec& st) {
+  const auto model = experiment::build_plant(st.plant, st.dt);
+  const signal::Reference ref(st.reference, st.dt);
+  StageOptimum s{agent::make_lqt_task(model, ref, st.task), {}, {}, std::nan(""), {}};
+  s.supervisor_K = experiment::supervisor_gain(st.supervisor, s.task, &s.note);
+  s.optimum = agent::lqt_optimum(s.task, s.supervisor_K);
+  if (s.optimum.ok())
+    s.radius = agent::closed_loop_radius(s.task, agent::full_gain(s.task, s.optimum.K, s.supervisor_K));
+  return s;
+}
+
 std::vector<std::string> unstabilising_optimum_warnings(const experiment::RunSpec& spec) {
   std::vector<std::string> out;
   for (std::size_t i = 0; i < spec.stages.size(); ++i) {
     const auto& st = spec.stages[i];
-    const auto model = experiment::build_plant(st.plant, st.dt);
-    const signal::Reference ref(st.reference, st.dt);
-    const auto task = agent::make_lqt_task(model, ref, st.task);
-    std::string note;
-    const Eigen::MatrixXd Ks = experiment::supervisor_gain(st.supervisor, task, &note);
-    const auto opt = agent::lqt_optimum(task, Ks);
-    if (!opt.ok()) continue;
-    const double rho = agent::closed_loop_radius(task, agent::full_gain(task, opt.K, Ks));
+    const StageOptimum so = stage_optimum(st);
+    if (!so.optimum.ok()) continue;
+    const double rho = so.radius;
     if (rho < 1.0) continue;
-    const double gamma = task.gamma;
+    const double gamma = so.task.gamma;
     out.push_back(fmt::format(
         "warning: stage {} ({}): the discounted optimum K* does not stabilise the true plant: "
         "rho(A - B K*) = {:.6g} >= 1. The discount gamma = {} is per step: at dt = {} s its "

@@ -4,9 +4,21 @@
 #include <string>
 #include <vector>
 
+#include "agent/lqt_task.hpp"
 #include "experiment/spec.hpp"
 
 namespace scl::app {
+
+/// A stage's LQT task on its true model, the supervisor's gain and the DARE optimum with the
+/// closed-loop spectral radius of the true plant under it (NaN when the DARE fails).
+struct StageOptimum {
+  agent::LqtTask task;
+  Eigen::MatrixXd supervisor_K;
+  agent::Optimum optimum;
+  double radius{0.0};
+  std::string note;  ///< from the supervisor's design
+};
+StageOptimum stage_optimum(const experiment::StageSpec& stage);
 
 /// One message per stage whose discounted optimum K* (DARE of the true model with the stage's
 /// γ, the supervisor's rows closed in) leaves the true plant unstable: ρ(A − B K*) ≥ 1. γ is per

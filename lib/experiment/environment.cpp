@@ -3,19 +3,13 @@
 #include <limits>
 
 #include "common/glob.hpp"
+#include "common/overloaded.hpp"
 #include "plant/mass_spring_damper.hpp"
 #include "plant/quadrotor.hpp"
 
 namespace scl::experiment {
 
 namespace {
-
-template <class... Ts>
-struct Overloaded : Ts... {
-  using Ts::operator()...;
-};
-template <class... Ts>
-Overloaded(Ts...) -> Overloaded<Ts...>;
 
 signal::Saturation make_saturation(const BoundsSpec& bounds, Eigen::Index m) {
   const double inf = std::numeric_limits<double>::infinity();

@@ -9,16 +9,11 @@
 #include "curriculum/kernel_transfer.hpp"
 #include "plant/quadrotor.hpp"
 
+#include "common/overloaded.hpp"
+
 namespace scl::experiment {
 
 namespace {
-
-template <class... Ts>
-struct Overloaded : Ts... {
-  using Ts::operator()...;
-};
-template <class... Ts>
-Overloaded(Ts...) -> Overloaded<Ts...>;
 
 // The previous kernel with its force/torque inputs replaced by rotor speeds (README: H_Ω =
 // diag(I, ξ)ᵀ H diag(I, ξ), so K_Ω = ξ⁻¹ K).

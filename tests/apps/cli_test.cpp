@@ -16,30 +16,17 @@
 
 #include "bad_corpus.hpp"
 
+#include "scl_process.hpp"
+
 namespace fs = std::filesystem;
 
 namespace {
 
-struct Result {
-  int code;
-  std::string output;  ///< stdout and stderr
-};
-
-Result run(const std::string& args) {
-  const std::string cmd = std::string(SCL_BINARY) + " " + args + " 2>&1";
-  FILE* pipe = popen(cmd.c_str(), "r");
-  REQUIRE(pipe != nullptr);
-  std::string out;
-  char buf[4096];
-  while (std::size_t n = fread(buf, 1, sizeof buf, pipe)) out.append(buf, n);
-  const int status = pclose(pipe);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
-
-int shell(const std::string& cmd) {
-  const int status = std::system(cmd.c_str());
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
+using scl_test::capture;
+using scl_test::Result;
+using scl_test::run;
+using scl_test::shell;
+using scl_test::start_scl;
 
 fs::path temp_dir(const std::string& name) {
   const fs::path d = fs::temp_directory_path() / ("scl-cli-test-" + std::to_string(getpid())) / name;
@@ -314,16 +301,6 @@ TEST_CASE("--emit-slurm writes a job array and a dependent merge (run by a stand
 
 namespace {
 
-/// Output of a shell command line (stdout and whatever it redirects there) and its exit code.
-Result capture(const std::string& cmd) {
-  FILE* pipe = popen(cmd.c_str(), "r");
-  REQUIRE(pipe != nullptr);
-  std::string out;
-  char buf[4096];
-  while (std::size_t n = fread(buf, 1, sizeof buf, pipe)) out.append(buf, n);
-  const int status = pclose(pipe);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
 
 /// `scl ARGS` run from `dir` (stdout and stderr).
 Result run_in(const fs::path& dir, const std::string& args) {

@@ -18,6 +18,8 @@
 #include <string>
 #include <thread>
 
+#include "scl_process.hpp"
+
 namespace fs = std::filesystem;
 
 namespace {
@@ -31,27 +33,7 @@ fs::path temp_dir(const std::string& name) {
   return d;
 }
 
-/// Forks scl with `args`, stderr to `log` (opened with `mode`); `child` runs in the child before
-/// exec (e.g. setrlimit). Returns the child's pid.
-pid_t start_scl(const std::vector<std::string>& args, const fs::path& log, const char* mode,
-                const std::function<void()>& child = {}) {
-  const pid_t pid = fork();
-  REQUIRE(pid >= 0);
-  if (pid == 0) {
-    FILE* f = std::freopen(log.c_str(), mode, stderr);
-    (void)f;
-    if (child) child();
-    std::vector<char*> argv;
-    std::string bin = SCL_BINARY;
-    argv.push_back(bin.data());
-    std::vector<std::string> copy = args;
-    for (auto& a : copy) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    execv(bin.c_str(), argv.data());
-    _exit(127);
-  }
-  return pid;
-}
+using scl_test::start_scl;
 
 /// Waits for `pid`; returns its exit code, or 128 + the signal that ended it.
 int wait_exit_code(pid_t pid) {

@@ -18,6 +18,8 @@
 #include <string>
 #include <vector>
 
+#include "scl_process.hpp"
+
 namespace fs = std::filesystem;
 
 namespace {
@@ -25,26 +27,11 @@ namespace {
 const std::string kSource = SCL_SOURCE_DIR;
 const std::string kOneMass = kSource + "/configs/msd/one_mass.yaml";
 
-struct Result {
-  int code;
-  std::string output;  ///< stdout and stderr
-};
-
-Result run(const std::string& args) {
-  const std::string cmd = std::string(SCL_BINARY) + " " + args + " 2>&1";
-  FILE* pipe = popen(cmd.c_str(), "r");
-  REQUIRE(pipe != nullptr);
-  std::string out;
-  char buf[4096];
-  while (std::size_t n = fread(buf, 1, sizeof buf, pipe)) out.append(buf, n);
-  const int status = pclose(pipe);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
-
-int shell(const std::string& cmd) {
-  const int status = std::system(cmd.c_str());
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
+using scl_test::capture;
+using scl_test::Result;
+using scl_test::run;
+using scl_test::shell;
+using scl_test::start_scl;
 
 fs::path temp_dir(const std::string& name) {
   const fs::path d =
@@ -73,21 +60,7 @@ struct Measured {
 };
 Measured measure(const std::vector<std::string>& args, const fs::path& log,
                  const std::function<void()>& child = {}) {
-  const pid_t pid = fork();
-  REQUIRE(pid >= 0);
-  if (pid == 0) {
-    FILE* f = std::freopen(log.c_str(), "w", stderr);
-    (void)f;
-    if (child) child();
-    std::vector<char*> argv;
-    std::string bin = SCL_BINARY;
-    argv.push_back(bin.data());
-    std::vector<std::string> copy = args;
-    for (auto& a : copy) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    execv(bin.c_str(), argv.data());
-    _exit(127);
-  }
+  const pid_t pid = start_scl(args, log, "w", child);
   int status = 0;
   rusage usage{};
   wait4(pid, &status, 0, &usage);
