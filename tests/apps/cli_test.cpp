@@ -424,3 +424,33 @@ TEST_CASE("a diverged stage is marked diverged in summary.csv and the summary li
   REQUIRE(run("merge " + (dir / "s").string() + " --out " + (dir / "m").string()).code == 0);
   CHECK(strip_wall(read_file(dir / "m" / "summary.csv")) == strip_wall(csv));
 }
+
+TEST_CASE("quadrotor curriculum at the authors' dt = 0.005 s: the all-data estimator learns K*",
+          "[apps]") {
+  // Issue 16: with the thesis' per-epoch estimator every update of every stage is rejected at
+  // this step (rank-deficient or ill-conditioned epochs); on all the data each stage's VI/PI
+  // iterate is exact again.
+  const auto dir = temp_dir("quad-dt");
+  const std::string base = "run " + kSource + "/configs/quadrotor/curriculum.yaml --seed 1 " +
+                           "--set defaults.dt=0.005 --out ";
+  const auto all_data = run(base + (dir / "a.h5").string() + " --set defaults.agent.estimator=all_data");
+  const auto epoch = run(base + (dir / "e.h5").string());
+  REQUIRE(all_data.code == 0);
+  REQUIRE(epoch.code == 0);
+  // The four learning stages' summary lines: "gain_error=<x>" and "updates=<accepted>/<all>".
+  const auto values = [](const std::string& out, const std::string& key) {
+    std::vector<std::string> v;
+    for (std::size_t at = out.find(key); at != std::string::npos; at = out.find(key, at + 1))
+      v.push_back(out.substr(at + key.size(), out.find(' ', at) - at - key.size()));
+    return v;
+  };
+  const auto errors = values(all_data.output, "gain_error=");
+  const auto epoch_updates = values(epoch.output, "updates=");
+  REQUIRE(errors.size() == 5);
+  REQUIRE(epoch_updates.size() == 5);
+  for (int s = 0; s < 4; ++s) {
+    INFO("stage " << s << "\n" << all_data.output << "\n" << epoch.output);
+    CHECK(std::stod(errors[static_cast<std::size_t>(s)]) < 1e-6);
+    CHECK(epoch_updates[static_cast<std::size_t>(s)].rfind("0/", 0) == 0);  // none accepted
+  }
+}
