@@ -129,7 +129,20 @@ TEST_CASE("sweep whose threads cannot all start runs on with fewer, no std::term
   CHECK(fs::exists(dir / "out" / "summary.csv"));
 }
 
+// Under AddressSanitizer (the sanitizer suite builds scl with it too) the process reserves
+// terabytes of shadow address space and keeps freed memory in quarantine: an address-space
+// limit cannot be set and resident sizes say nothing about scl's own allocations.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kAddressSanitizer = true;
+#else
+constexpr bool kAddressSanitizer = false;
+#endif
+
 TEST_CASE("sweep under an address-space limit runs fewer jobs at a time", "[apps][reliability]") {
+  if (kAddressSanitizer) {
+    WARN("skipped under AddressSanitizer: RLIMIT_AS cannot hold its shadow memory");
+    return;
+  }
   // 200 threads reserve 200 stacks and malloc arenas: under ulimit -v 768 MiB the sweep runs as
   // many as fit instead of failing runs (or, before, ending in std::terminate).
   const auto dir = temp_dir("address_space");
@@ -149,6 +162,10 @@ TEST_CASE("sweep under an address-space limit runs fewer jobs at a time", "[apps
 
 TEST_CASE("the memory estimate bounds the measured peak over a range of sizes",
           "[apps][reliability]") {
+  if (kAddressSanitizer) {
+    WARN("skipped under AddressSanitizer: its shadow memory and quarantine are in the peak");
+    return;
+  }
   // Each run in its own process; ru_maxrss of the child is its peak resident set.
   const auto dir = temp_dir("memory");
   struct Case {
@@ -222,7 +239,8 @@ TEST_CASE("a run over the memory limit is refused before any work, with the figu
       2);
   CHECK_FALSE(fs::exists(out));
   CHECK_FALSE(fs::exists(dir / "s" / "summary.csv"));
-  // ulimit -v caps the limit too.
+  // ulimit -v caps the limit too (not under AddressSanitizer, see above).
+  if (kAddressSanitizer) return;
   const auto m = measure({"run", kOneMass, "--set", "stages[0].duration=200000", "--max-memory",
                           "100G", "--out", out.string()},
                          dir / "log", [] {
