@@ -14,6 +14,10 @@
 // data. If the regressor's null space has no component on a feature involving u (the entries
 // that define K = H_uu⁻¹ H_uX), the update keeps the previous value of the unidentifiable
 // entries and determines the rest; otherwise the epoch is rejected as rank-deficient.
+//
+// That is the thesis' estimator (Estimator::kEpoch). Estimator::kAllData solves each update on
+// all the stage's transitions from sufficient statistics instead (README, "Learning under
+// measurement noise", has its equations).
 #include <Eigen/Dense>
 #include <cstdint>
 #include <string>
@@ -139,14 +143,16 @@ class QLearner {
                                  const Eigen::Ref<const Eigen::VectorXd>& u_a, double cost,
                                  const Eigen::Ref<const Eigen::VectorXd>& X_next);
   UpdateOutcome solve_all_data();
-  /// Rejects (kRankDeficient) a rank-deficient QR whose null space touches a policy feature.
+  /// Whether the null space of a rank-deficient qr touches a feature involving an agent input
+  /// (then the update is rejected as rank-deficient: K would not be determined).
   bool null_space_touches_policy(const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr,
                                  Eigen::Index rank);
   /// Removes from h_ (a change in scaled coordinates) its component in the null space of qr
   /// (after null_space_touches_policy() for the same qr and rank).
   void remove_null_space_component(const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr,
                                    Eigen::Index rank);
-  /// Accepts h_ (unscaled candidate) if finite with invertible H_uu; swaps it in.
+  /// Accepts h_ (unscaled candidate) if finite with invertible H_uu (all-data estimator: positive
+  /// definite); swaps it in and derives K. Otherwise sets out's status and keeps the kernel.
   void accept_candidate(UpdateOutcome* out);
   /// g = packed SᵀHS over the X features, S = [I; −K]: Z'ᵀHZ' = φ_x(X')ᵀ g.
   void target_kernel_features();
@@ -183,8 +189,8 @@ class QLearner {
   Eigen::VectorXd bc_, psi_sq_, psi_, reg_, phix_, W_, X_prev_, X_next_prev_, g_, row_scale_,
       sys_rhs_;
   Eigen::MatrixXd SHS_, HS_, null_full_, H_saved_, K_saved_;
-  bool chained_{false};
-  bool first_update_done_{false};  ///< X_next_prev_ holds the previous transition's X'
+  bool chained_{false};  ///< X_next_prev_ holds the previous transition's X'
+  bool first_update_done_{false};
   Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr_sq_;
 };
 
