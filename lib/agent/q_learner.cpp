@@ -205,34 +205,44 @@ UpdateOutcome QLearner::solve() {
   Phi_ = Phi_ * scale_.asDiagonal();
   qr_.setThreshold(1e-11);
   qr_.compute(Phi_);
-  const auto& R = qr_.matrixR();
-  const Eigen::Index rank = qr_.rank();
-  out.rank = rank;
-  if (rank == 0) {
-    out.status = UpdateStatus::kRankDeficient;
-    return out;
-  }
-  out.condition = std::abs(R(0, 0)) / std::abs(R(rank - 1, rank - 1));
-  if (!(out.condition <= options_.max_condition)) {
-    out.status = UpdateStatus::kIllConditioned;
-    return out;
-  }
-  // Previous kernel in the equilibrated coordinates; solve for the change from it, so entries
-  // outside the identifiable subspace keep their previous values.
-  Eigen::Index k = 0;
-  for (Eigen::Index i = 0; i < d_; ++i)
-    for (Eigen::Index j = i; j < d_; ++j, ++k) h_prev_(k) = H_(i, j) / scale_(k);
-  if (nc_ > nf_) h_prev_(nf_) = c_ / scale_(nf_);
-  if (rank < nc_ && null_space_touches_policy(qr_, rank)) {
-    out.status = UpdateStatus::kRankDeficient;
-    return out;
-  }
+  // Solve for the change from the previous kernel, so entries outside the identifiable
+  // subspace keep their previous values.
+  scaled_previous_kernel();
+  if (!admissible(qr_, &out)) return out;
   rhs_.noalias() = b_ - Phi_ * h_prev_;
   solve_least_squares(qr_, rhs_);  // basic solution: zero change on the dependent columns
   h_ += h_prev_;
   h_.array() *= scale_.array();
   accept_candidate(&out);
   return out;
+}
+
+void QLearner::scaled_previous_kernel() {
+  Eigen::Index k = 0;
+  for (Eigen::Index i = 0; i < d_; ++i)
+    for (Eigen::Index j = i; j < d_; ++j, ++k) h_prev_(k) = H_(i, j) / scale_(k);
+  if (nc_ > nf_) h_prev_(nf_) = c_ / scale_(nf_);
+}
+
+bool QLearner::admissible(const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr,
+                          UpdateOutcome* out) {
+  const auto& R = qr.matrixR();
+  const Eigen::Index rank = qr.rank();
+  out->rank = rank;
+  if (rank == 0) {
+    out->status = UpdateStatus::kRankDeficient;
+    return false;
+  }
+  out->condition = std::abs(R(0, 0)) / std::abs(R(rank - 1, rank - 1));
+  if (!(out->condition <= options_.max_condition)) {
+    out->status = UpdateStatus::kIllConditioned;
+    return false;
+  }
+  if (rank < nc_ && null_space_touches_policy(qr, rank)) {
+    out->status = UpdateStatus::kRankDeficient;
+    return false;
+  }
+  return true;
 }
 
 bool QLearner::null_space_touches_policy(const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr,
@@ -424,25 +434,11 @@ UpdateOutcome QLearner::solve_all_data() {
       qr_sq_.setThreshold(1e-11);
       qr_sq_.compute(sys_);
     }
-    const Eigen::Index rank = qr_sq_.rank();
-    out.rank = rank;
-    if (rank == 0) {
-      out.status = UpdateStatus::kRankDeficient;
+    if (!admissible(qr_sq_, &out)) {
       restore();
       return out;
     }
-    const auto& R = qr_sq_.matrixR();
-    out.condition = std::abs(R(0, 0)) / std::abs(R(rank - 1, rank - 1));
-    if (!(out.condition <= options_.max_condition)) {
-      out.status = UpdateStatus::kIllConditioned;
-      restore();
-      return out;
-    }
-    if (rank < nc_ && null_space_touches_policy(qr_sq_, rank)) {
-      out.status = UpdateStatus::kRankDeficient;
-      restore();
-      return out;
-    }
+    const Eigen::Index rank = out.rank;
     if (vi) {
       // VI target: c + γ (Z'ᵀ H_j Z' + c_j) summed against ψ.
       target_kernel_features();
@@ -453,10 +449,7 @@ UpdateOutcome QLearner::solve_all_data() {
       sys_rhs_ = bc_;
     }
     sys_rhs_.array() *= row_scale_.array();
-    Eigen::Index k = 0;
-    for (Eigen::Index i = 0; i < d_; ++i)
-      for (Eigen::Index j = i; j < d_; ++j, ++k) h_prev_(k) = H_(i, j) / scale_(k);
-    h_prev_(nf_) = c_ / scale_(nf_);
+    scaled_previous_kernel();
     sys_rhs_.noalias() -= sys_ * h_prev_;
     solve_least_squares(qr_sq_, sys_rhs_);  // zero change on the dependent columns
     // The change with the least norm instead: the basic solution depends on which column the

@@ -143,6 +143,11 @@ class QLearner {
                                  const Eigen::Ref<const Eigen::VectorXd>& u_a, double cost,
                                  const Eigen::Ref<const Eigen::VectorXd>& X_next);
   UpdateOutcome solve_all_data();
+  /// h_prev_ = the current kernel (and constant) in the equilibrated coordinates of scale_.
+  void scaled_previous_kernel();
+  /// Sets out's rank and condition; false (with out's status) for a rank of 0, a condition above
+  /// max_condition, or a null space that touches a policy feature.
+  bool admissible(const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr, UpdateOutcome* out);
   /// Whether the null space of a rank-deficient qr touches a feature involving an agent input
   /// (then the update is rejected as rank-deficient: K would not be determined).
   bool null_space_touches_policy(const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr,

@@ -298,12 +298,16 @@ Handle open_group(hid_t parent, const std::string& name, const std::string& path
   return checked(H5Gopen2(parent, name.c_str(), H5P_DEFAULT), H5Gclose, path + ": open group");
 }
 
-RunSummary read_file(const std::string& file_path) {
+/// A result file opened read-only through the checked driver (see checked_driver()).
+Handle open_checked(const std::string& file_path) {
   Handle fapl = checked(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "create file access property list");
   check(H5Pset_driver(fapl.get(), checked_driver(), nullptr), "set the checked file driver");
   check(H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG), "set file close degree");
-  Handle file =
-      checked(H5Fopen(file_path.c_str(), H5F_ACC_RDONLY, fapl.get()), H5Fclose, "open file");
+  return checked(H5Fopen(file_path.c_str(), H5F_ACC_RDONLY, fapl.get()), H5Fclose, "open file");
+}
+
+RunSummary read_file(const std::string& file_path) {
+  Handle file = open_checked(file_path);
   Handle root = checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group");
 
   RunSummary summary;
@@ -352,11 +356,7 @@ herr_t collect_link(hid_t /*group*/, const char* name, const H5L_info_t* info, v
 
 /// "" if the datasets' digest equals data_sha256, else why not.
 std::string verify_file(const std::string& file_path) {
-  Handle fapl = checked(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "create file access property list");
-  check(H5Pset_driver(fapl.get(), checked_driver(), nullptr), "set the checked file driver");
-  check(H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG), "set file close degree");
-  Handle file =
-      checked(H5Fopen(file_path.c_str(), H5F_ACC_RDONLY, fapl.get()), H5Fclose, "open file");
+  Handle file = open_checked(file_path);
   Handle root = checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group");
   if (H5Aexists(root.get(), "data_sha256") <= 0)
     return "no data_sha256 attribute (a file written before integrity digests)";

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "experiment/run.hpp"
+#include "experiment/stages.hpp"
 
 using namespace scl;
 using namespace scl::experiment;
@@ -14,24 +15,9 @@ namespace {
 constexpr double kConvergedGainError = 1e-3;
 
 StageSpec one_mass_stage(agent::Algorithm alg) {
-  StageSpec s;
-  s.name = "one_mass";
-  s.dt = 0.01;
+  StageSpec s = scl_test::one_mass_stage();
   s.duration = 50;
-  plant::MsdParams msd;
-  msd.masses = {{"m3", 0.4, 4, 3}};
-  s.plant = msd;
-  s.reference.sinusoids = {{"ref", 0.1, 1.0, -M_PI / 2, M_PI / 2}};
-  s.task.errors = {{"m3.x", "ref", 1e5}};
-  s.task.agent_inputs = {"m3.f"};
-  s.task.input_weight = {10};
-  s.task.discount = 0.8;
   s.learner.algorithm = alg;
-  s.learner.sample_factor = 5;
-  s.excitation = signal::GaussianExcitation{{0.0}, {1.5}};
-  s.bounds = {{-5}, {5}};
-  s.initial_state = {{{"*.x"}, -0.2, 0.2}, {{"*.v"}, -0.25, 0.25}};
-  s.fatal_bounds = {{"m3.x", -0.5, 0.5}};
   return s;
 }
 
