@@ -19,6 +19,10 @@
 #    φ or θ in the FSS in stages 2–3 / stabilising after stage 4): 1e-9 10/20, 11/20 (the data
 #    solves of stage 3 conflict with the prior in 3750 solves); 1e-6 2/20, 18/20; 1e-4 3/20,
 #    16/20 (stage 2 certifies 75 % instead of 95 % of its steps).
+#  - safety.last_resort: held_policy — when nothing certifies, the filter flies the held policy
+#    (not the last certified backup gain, which was certified from another state for a finite
+#    horizon: with it, 6 of 30 runs put θ in the FSS about 1.5 s after the pitch stage handed
+#    over), and the stage holds again until the filter would approve the agent.
 #  - safety.excite_last_resort: the uncertified last resort adds the agent's excitation, as in
 #    the MSD safe curriculum; without it the agent rows are unexcited through long runs of last
 #    resorts, the VI epochs are rejected as rank-deficient and VI stalls far from K*.
@@ -28,7 +32,11 @@ seed: 1
 defaults:
   dt: 0.01
   plant: {type: quadrotor, reduced: true}
-  agent: {algorithm: vi, discount: 0.8, sample_factor: 2, estimator: epoch}  # noise free: the thesis' estimator
+  # scl's all-data estimator with 5 VI sweeps per update (README "Learning under measurement
+  # noise"); the thesis' epoch estimator (`--set defaults.agent.estimator=epoch --set
+  # defaults.agent.sweeps=1`) ends the roll stage with gain errors of 0.02–5.6 (30 seeds: 4
+  # non-stabilising), and the next stage's held policy then carries that gain.
+  agent: {algorithm: vi, discount: 0.8, sample_factor: 2, estimator: all_data, sweeps: 5}
   supervisor:
     type: lqr
     Q: [1.0e5, 1.0e5, 1.0e5, 3, 3, 3, 10, 1.0e3]
@@ -70,6 +78,7 @@ stages:
       keep_excitation: false
       excite_last_resort: true
       include_supervisor: true
+      last_resort: held_policy
     agent: {inputs: [tau_z, tau_x]}
     # PE amplitudes for [f_t, tau_x, tau_y, tau_z]
     excitation: {type: multisine, amplitude: [13.0, 5.0, 5.0, 15.0], f_lo: 7.957747154594767, f_hi: 15.915494309189533, tones: 10}
@@ -98,6 +107,7 @@ stages:
       keep_excitation: false
       excite_last_resort: true
       include_supervisor: true
+      last_resort: held_policy
     agent: {inputs: [tau_z, tau_x, tau_y]}
     # PE amplitudes for [f_t, tau_x, tau_y, tau_z]
     excitation: {type: multisine, amplitude: [13.0, 5.0, 5.0, 15.0], f_lo: 7.957747154594767, f_hi: 15.915494309189533, tones: 10}

@@ -733,9 +733,9 @@ experiment::SafetySpec read_safety(const Field& f, const Signals& sig,
         static_cast<experiment::ClosenessSearchSpec>(read_choice(*v, {"cell", "neighbours"}));
   if (auto v = m.get("last_resort")) {
     s.last_resort = static_cast<experiment::LastResortSpec>(
-        read_choice(*v, {"backup_gain", "zero", "pass_through", "model_gain"}));
+        read_choice(*v, {"backup_gain", "zero", "pass_through", "model_gain", "held_policy"}));
     if (s.last_resort == experiment::LastResortSpec::kModelGain && !s.model_backup)
-      v->fail("expected backup_gain, zero or pass_through (model_gain needs model_backup: true), got model_gain");
+      v->fail("expected backup_gain, zero, pass_through or held_policy (model_gain needs model_backup: true), got model_gain");
   }
   return s;
 }

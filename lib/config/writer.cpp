@@ -254,7 +254,7 @@ void write_stage(Block b, const experiment::StageSpec& s) {
                      ", record_every: " + std::to_string(s.sysid.record_every) +
                      ", update_every: " + std::to_string(o.update_every) + ", carry: " + carry(s.sysid.carry) + "}");
   if (const auto* sh = std::get_if<experiment::SherpaSpec>(&s.safety)) {
-    static const char* kLast[] = {"backup_gain", "zero", "pass_through", "model_gain"};
+    static const char* kLast[] = {"backup_gain", "zero", "pass_through", "model_gain", "held_policy"};
     Block safety = b.nested("safety");
     safety.add("type", "sherpa")
         .add("restricted", flow(sh->restricted))

@@ -94,6 +94,13 @@ class LearningAgent {
   /// Hands the held inputs to the agent until its next accepted kernel update, which puts them
   /// back with the supervisor until the filter would approve the new gain.
   void release() { holding_ = false; }
+  /// Puts the held inputs back with the held policy (the filter's last resort fell back on it,
+  /// safety.last_resort: held_policy) until the filter would approve the agent again. No-op
+  /// without held inputs.
+  void hold_again() { holding_ = !held_rows_.empty(); }
+  /// The held policy's full gain: full_gain() with the held rows replaced (full_gain() when the
+  /// stage holds nothing), whether or not it is being flown now.
+  const Eigen::MatrixXd& held_gain() const { return held_rows_.empty() ? K_full_ : K_applied_; }
   /// Number of agent inputs held with the supervisor at the start of the stage.
   int held_inputs() const { return static_cast<int>(held_rows_.size()); }
   const agent::QLearner& learner() const { return learner_; }

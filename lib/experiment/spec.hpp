@@ -103,7 +103,7 @@ struct ClosenessRange {
   double delta{0.2};
 };
 
-enum class LastResortSpec { kBackupGain, kZeroInput, kPassThrough, kModelGain };
+enum class LastResortSpec { kBackupGain, kZeroInput, kPassThrough, kModelGain, kHeldPolicy };
 enum class SetsSpec { kInterval, kZonotope };
 enum class ClosenessSearchSpec { kCell, kNeighbours };
 

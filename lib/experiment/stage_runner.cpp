@@ -75,8 +75,11 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
       }
       rec.proposal(k, u);
       env.saturate(u);
-      const safety::Decision decision =
-          filter.filter(safety::StepInput{y, agent.applied_gain(), agent.excitation()}, u);
+      const safety::Decision decision = filter.filter(
+          safety::StepInput{y, agent.applied_gain(), agent.excitation(), &agent.held_gain()}, u);
+      // The last resort flew the held policy: it stays with it until the filter would approve
+      // the agent again.
+      if (decision.backup_source == safety::BackupSource::kHeldPolicy) agent.hold_again();
       const double cost = agent.cost(y, u);
       rec.step(k, static_cast<double>(s) * spec.dt, ep, env, y, u, cost, decision);
 

@@ -492,7 +492,7 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
     w.dataset(safety, "backup_source", H5T_STD_I8LE, H5T_NATIVE_INT8, {N},
               source_ok ? s.backup_source.data() : no_source.data());
     w.attr(safety, "backup_source_names",
-           std::vector<std::string>{"none", "agent_gain", "stored", "perturbed", "random", "model_gain"});
+           std::vector<std::string>{"none", "agent_gain", "stored", "perturbed", "random", "model_gain", "held_policy"});
   }
   {
     const Group sysid = w.group(g, "sysid");

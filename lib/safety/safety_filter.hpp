@@ -19,6 +19,7 @@ enum class BackupSource : std::int8_t {
   kPerturbed = 3,
   kRandom = 4,
   kModelGain = 5,
+  kHeldPolicy = 6,  ///< StepInput::K_fallback (transfer.hold's held policy), LastResort::kHeldPolicy
 };
 
 struct Decision {
@@ -37,6 +38,9 @@ struct StepInput {
   Eigen::Ref<const Eigen::VectorXd> X_meas;   ///< measured augmented state [x; r]
   Eigen::Ref<const Eigen::MatrixXd> K_policy; ///< m x (n+p) full gain: agent rows + supervisor rows
   Eigen::Ref<const Eigen::VectorXd> excitation;  ///< e_k on every input row
+  /// m x (n+p), or nullptr (then K_policy): the trusted policy the last resort kHeldPolicy
+  /// applies (transfer.hold's held policy, the previous stage's policy on the held inputs).
+  const Eigen::MatrixXd* K_fallback{nullptr};
 };
 
 class SafetyFilter {

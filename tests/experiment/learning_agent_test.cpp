@@ -135,4 +135,17 @@ TEST_CASE("agent: inputs held with the previous policy until released (transfer.
   CHECK(next.applied_gain() == next.full_gain());
   next.act(y, u);
   CHECK(u(i2) == Approx(-next.full_gain().row(i2).dot(y) + next.excitation()(i2)).epsilon(1e-14));
+  // held_gain() stays the held policy while released; hold_again() (the filter's last resort
+  // flew it, safety.last_resort: held_policy) flies it again.
+  CHECK(next.held_gain().row(i2) == first.supervisor_K().row(0));
+  next.hold_again();
+  REQUIRE(next.holding());
+  next.act(y, u);
+  CHECK(u(i2) == Approx(-first.supervisor_K().row(0).dot(y) + next.excitation()(i2)).epsilon(1e-14));
+  // Without held inputs hold_again() is a no-op and held_gain() is the agent's gain.
+  spec.transfer.hold = HoldSpec::kNone;
+  LearningAgent free(spec, env, &carry, 1, 1);
+  free.hold_again();
+  CHECK_FALSE(free.holding());
+  CHECK(free.held_gain() == free.full_gain());
 }

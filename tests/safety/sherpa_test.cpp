@@ -263,10 +263,11 @@ TEST_CASE("model backup: the model gain contains a destabilising agent more ofte
   CHECK(last_resort[1] < last_resort[0]);
 }
 
-TEST_CASE("last resort model_gain applies the model gain when nothing is certified", "[safety]") {
+TEST_CASE("last resort model_gain applies the model gain once it has certified a backup", "[safety]") {
   SherpaParams p = params();
   p.model_backup = true;
   p.last_resort = LastResort::kModelGain;
+  p.h_min = 15;  // a saturated push away leaves the SSS before it could end close
   Sherpa filter(p, 3);
   filter.set_model(double_integrator());
   // Nothing observed: the SSS is empty, so no successor is inside it and nothing certifies.
@@ -276,27 +277,66 @@ TEST_CASE("last resort model_gain applies the model gain when nothing is certifi
   Decision d = filter.filter(StepInput{X, stabilising_gain(), e}, u);
   CHECK(d.mode == Mode::kLastResort);
   CHECK(d.backup_source == BackupSource::kAgentGain);  // no model gain yet: the agent's gain
-  Eigen::MatrixXd K_model(1, 2);
-  K_model << 1.0, 1.0;
+  Eigen::MatrixXd K_model = stabilising_gain(), K_bad(1, 2);
+  K_bad << -20.0, -20.0;  // pushes away at saturation: never certifies
   filter.set_model_gain(K_model);
   u(0) = 1.0;
-  d = filter.filter(StepInput{X, stabilising_gain(), e}, u);
+  d = filter.filter(StepInput{X, K_bad, e}, u);
+  // A model gain that has certified nothing is not applied (MSD seed 344: an early model's gain
+  // pushed the mass out): the agent's gain instead.
+  CHECK(d.mode == Mode::kLastResort);
+  CHECK(d.backup_source == BackupSource::kAgentGain);
+  CHECK(u(0) == Approx(std::min(1.0, -K_bad.row(0).dot(X))));
+  // Near visited states the model gain certifies as the backup of a suggested action ...
+  for (int k = 0; k < 30; ++k) {
+    Eigen::VectorXd v(2);
+    v << 0.1 * std::sin(0.3 * k), 0.1 * std::cos(0.3 * k);
+    filter.observe(v);
+  }
+  X << 0.05, 0.0;
+  u(0) = 0.0;
+  d = filter.filter(StepInput{X, K_bad, e}, u);
+  REQUIRE((d.mode == Mode::kApprove || d.mode == Mode::kSuggest));
+  CHECK(d.backup_source == BackupSource::kModelGain);
+  // ... so far outside the SSS, after its backup, the last resort applies it.
+  X << 0.5, 0.4;
+  for (int k = 0; k <= p.h_max; ++k) {
+    u(0) = 1.0;
+    d = filter.filter(StepInput{X, K_bad, e}, u);
+    if (d.mode != Mode::kBackup) break;
+  }
   CHECK(d.mode == Mode::kLastResort);
   CHECK(d.backup_source == BackupSource::kModelGain);
-  CHECK(u(0) == Approx(-0.3));
+  CHECK(u(0) == Approx(std::max(-1.0, -K_model.row(0).dot(X))));
+  // A recomputed model gain is applied at once (the model earned trust by certifying); a
+  // cleared one no longer, and a filter whose model gain never certified keeps the fallback.
+  Eigen::MatrixXd K_new(1, 2);
+  K_new << 0.1, 0.1;
+  filter.set_model_gain(K_new);
+  u(0) = 1.0;
+  d = filter.filter(StepInput{X, K_bad, e}, u);
+  CHECK(d.mode == Mode::kLastResort);
+  CHECK(d.backup_source == BackupSource::kModelGain);
+  CHECK(u(0) == Approx(-K_new.row(0).dot(X)));
+  filter.clear_model_gain();
+  filter.set_model_gain(K_new);
+  u(0) = 1.0;
+  d = filter.filter(StepInput{X, K_bad, e}, u);
+  CHECK(d.mode == Mode::kLastResort);
+  CHECK(u(0) == Approx(std::max(-1.0, -K_model.row(0).dot(X))));  // the last certified backup
   // excite_last_resort adds the excitation sample to the last resort, within the bounds.
   {
     SherpaParams q = p;
     q.excite_last_resort = true;
+    q.last_resort = LastResort::kZeroInput;
     Sherpa excited(q, 3);
     excited.set_model(double_integrator());
-    excited.set_model_gain(K_model);
     Eigen::VectorXd e1(1);
     e1(0) = 0.25;
     u(0) = 1.0;
     Decision de = excited.filter(StepInput{X, stabilising_gain(), e1}, u);
     CHECK(de.mode == Mode::kLastResort);
-    CHECK(u(0) == Approx(-0.05));
+    CHECK(u(0) == Approx(0.25));
     e1(0) = 1e6;
     u(0) = 1.0;
     (void)excited.filter(StepInput{X, stabilising_gain(), e1}, u);
@@ -306,6 +346,51 @@ TEST_CASE("last resort model_gain applies the model gain when nothing is certifi
   K_model(0, 0) = std::numeric_limits<double>::quiet_NaN();
   filter.set_model_gain(K_model);
   CHECK_FALSE(filter.has_model_gain());
+}
+
+TEST_CASE("last resort held_policy applies the stage's trusted policy, not a stale backup", "[safety]") {
+  SherpaParams p = params();
+  p.last_resort = LastResort::kHeldPolicy;
+  Sherpa filter(p, 5);
+  filter.set_model(double_integrator());
+  // A certificate first, so a last certified backup gain exists (the backup_gain last resort
+  // would apply it).
+  Eigen::VectorXd X(2), e = Eigen::VectorXd::Zero(1), u(1);
+  for (int k = 0; k < 30; ++k) {
+    X << 0.02 * std::sin(0.3 * k), 0.02 * std::cos(0.3 * k);
+    filter.observe(X);
+  }
+  X << 0.0, 0.0;
+  u(0) = 0.0;
+  Decision d = filter.filter(StepInput{X, stabilising_gain(), e}, u);
+  REQUIRE((d.mode == Mode::kApprove || d.mode == Mode::kSuggest));
+  // Far outside the SSS nothing certifies: the held policy K_fallback is applied, whatever the
+  // agent's gain (here destabilising) and the stored backup.
+  X << 0.5, 0.4;
+  Eigen::MatrixXd K_agent(1, 2), K_held(1, 2);
+  K_agent << -3.0, -1.0;
+  K_held << 0.5, 0.75;
+  // The approved step's backup is followed for its certified length first.
+  int backup_steps = 0;
+  for (;;) {
+    u(0) = 1.0;
+    d = filter.filter(StepInput{X, K_agent, e, &K_held}, u);
+    if (d.mode != Mode::kBackup || ++backup_steps > p.h_max) break;
+  }
+  CHECK(backup_steps > 0);
+  CHECK(d.mode == Mode::kLastResort);
+  CHECK(d.backup_source == BackupSource::kHeldPolicy);
+  CHECK(u(0) == Approx(-(0.5 * 0.5 + 0.75 * 0.4)));
+  // Without a separate fallback (K_fallback nullptr) it is the policy's gain.
+  u(0) = 1.0;
+  d = filter.filter(StepInput{X, K_held, e}, u);
+  CHECK(d.mode == Mode::kLastResort);
+  CHECK(u(0) == Approx(-(0.5 * 0.5 + 0.75 * 0.4)));
+  // Saturated like every other input.
+  K_held << 10.0, 10.0;
+  u(0) = 0.0;
+  d = filter.filter(StepInput{X, K_agent, e, &K_held}, u);
+  CHECK(u(0) == Approx(p.u_lower(0)));
 }
 
 TEST_CASE("search_every: a last-resort streak searches on every n-th step only", "[safety]") {
