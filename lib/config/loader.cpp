@@ -623,8 +623,8 @@ experiment::CarrySpec read_carry(const Field& f, const Signals& sig) {
 }
 
 experiment::SysidSpec read_sysid(const Field& f, const Signals& sig) {
-  const MapField m(f, {"enabled", "window", "window_length", "forgetting", "sample_factor", "bound",
-                       "lambda", "record_every", "update_every", "carry"});
+  const MapField m(f, {"enabled", "estimator", "window", "window_length", "forgetting",
+                       "sample_factor", "bound", "lambda", "record_every", "update_every", "carry"});
   experiment::SysidSpec s;
   auto& o = s.options;
   if (auto v = m.get("enabled")) s.enabled = read_bool(*v);
@@ -646,6 +646,20 @@ experiment::SysidSpec read_sysid(const Field& f, const Signals& sig) {
   if (auto v = m.get("record_every")) s.record_every = static_cast<int>(read_integer(*v, 1, 1000000000));
   if (auto v = m.get("update_every")) o.update_every = static_cast<int>(read_integer(*v, 1, 1000000000));
   if (auto v = m.get("carry")) s.carry = read_carry(*v, sig);
+  if (auto v = m.get("estimator")) {
+    const bool scalar = v->node->kind == Node::Kind::kScalar;
+    if (scalar && v->node->scalar == "least_squares") {
+      o.estimator = sysid::Estimator::kLeastSquares;
+    } else if (scalar && v->node->scalar == "instrumental") {
+      o.estimator = sysid::Estimator::kInstrumental;
+    } else {
+      v->fail("expected least_squares or instrumental, got " + v->node->describe());
+    }
+  }
+  if (o.estimator == sysid::Estimator::kInstrumental && o.window != sysid::Window::kGrowing)
+    (m.get("window") ? *m.get("window") : f)
+        .fail("the instrumental estimator supports the growing window only, got " +
+              std::string(o.window == sysid::Window::kSliding ? "sliding" : "forgetting"));
   const std::size_t needed = std::max(sig.states.size() + sig.inputs.size(), sig.references.size());
   if (o.window == sysid::Window::kSliding && static_cast<std::size_t>(o.window_length) <= needed)
     (m.get("window_length") ? *m.get("window_length") : f)

@@ -247,7 +247,11 @@ void write_stage(Block b, const experiment::StageSpec& s) {
 
   const auto& o = s.sysid.options;
   static const char* kWindows[] = {"growing", "sliding", "forgetting"};
-  b.add("sysid", "{enabled: " + yes_no(s.sysid.enabled) + ", window: " + kWindows[static_cast<int>(o.window)] +
+  // The estimator is written only when it is not the default, so that the resolved configs
+  // (and the result digests) of least-squares runs stay as they were.
+  const std::string estimator =
+      o.estimator == sysid::Estimator::kInstrumental ? ", estimator: instrumental" : "";
+  b.add("sysid", "{enabled: " + yes_no(s.sysid.enabled) + estimator + ", window: " + kWindows[static_cast<int>(o.window)] +
                      ", window_length: " + std::to_string(o.window_length) + ", forgetting: " + num(o.forgetting) +
                      ", sample_factor: " + num(o.sample_factor) + ", bound: " +
                      (o.bound == sysid::BoundType::kUniform ? "uniform" : "normal") + ", lambda: " + num(o.lambda) +

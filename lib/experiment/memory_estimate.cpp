@@ -71,6 +71,13 @@ StageMemory estimate_stage_memory(const StageSpec& stage) {
     if (stage.sysid.options.window == sysid::Window::kSliding)
       working += 8.0 * static_cast<double>(stage.sysid.options.window_length) * (2 * n + m + 2 * p);
     working += 8.0 * 4 * (n + m + n + p) * (n + m + n + p);  // factors and sums
+    if (stage.sysid.options.estimator == sysid::Estimator::kInstrumental) {
+      // Lag-0 and lag-1 sums of [z; φ; y₊] (d = 3n + 3m with z = [y; u; e]) and the solve's
+      // L × L, q × L factors.
+      const double d = 3.0 * n + 3.0 * m;
+      const double l = n + 2.0 * m;
+      working += 8.0 * (2 * d * d + 6 * l * l + 6 * (n + m) * l);
+    }
   }
   if (all_data) {
     // Statistics A1, A2 and b, the solved system, its QR, the null-space basis, and PI's

@@ -22,10 +22,10 @@ ModelHandoff::ModelHandoff(const StageSpec& spec, const agent::LqtTask& task,
       task_est_(task),
       supervisor_K_(supervisor_K),
       model_solve_(std::move(model_solve)) {
+  no_excitation_ = Eigen::VectorXd::Zero(task.m);
   const auto* sherpa = std::get_if<SherpaSpec>(&spec.safety);
   if (sherpa == nullptr && !spec.sysid.enabled) return;
-  identifier_ =
-      std::make_unique<sysid::LeastSquaresIdentifier>(spec.sysid.options, task.n, task.m, task.p);
+  identifier_ = sysid::make_identifier(spec.sysid.options, task.n, task.m, task.p, task.m);
   if (sherpa != nullptr) {
     model_backup_ = sherpa->model_backup;
     model_backup_every_ = sherpa->model_backup_every;
@@ -41,10 +41,11 @@ ModelHandoff::ModelHandoff(const StageSpec& spec, const agent::LqtTask& task,
 ModelHandoff::Step ModelHandoff::observe(const Eigen::Ref<const Eigen::VectorXd>& y,
                                          const Eigen::Ref<const Eigen::VectorXd>& u,
                                          const Eigen::Ref<const Eigen::VectorXd>& y_next,
+                                         const Eigen::Ref<const Eigen::VectorXd>& excitation,
                                          std::int64_t k) {
   Step step;
-  const bool data =
-      identifier_->observe(y.head(n_), u, y_next.head(n_), y.tail(p_), y_next.tail(p_));
+  const bool data = identifier_->observe(y.head(n_), u, y_next.head(n_), y.tail(p_),
+                                         y_next.tail(p_), excitation);
   step.valid = data || have_prior_;
   if (!data || identifier_->updates() == seen_updates_) return step;
   seen_updates_ = identifier_->updates();

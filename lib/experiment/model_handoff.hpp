@@ -15,6 +15,7 @@
 #include "experiment/spec.hpp"
 #include "interval/interval_model.hpp"
 #include "safety/safety_filter.hpp"
+#include "sysid/identifier.hpp"
 #include "sysid/least_squares_identifier.hpp"
 
 namespace scl::experiment {
@@ -41,11 +42,21 @@ class ModelHandoff {
   /// to the filter at once (it is active from the next step), and every later solve is
   /// intersected with it. Call before the first observe(), only if enabled(). Allocates.
   void set_prior(const sysid::UncertainModel& prior);
-  /// Feeds the measured transition (y, u) → y_next of step `k`. Does not allocate, except the
-  /// model gain's DARE (see the constructor).
+  /// Feeds the measured transition (y, u) → y_next of step `k` and the agent's excitation sample
+  /// of that step (size m; `sysid.estimator: instrumental` uses it as an instrument, being
+  /// independent of the measurement noise). Does not allocate, except the model gain's DARE (see
+  /// the constructor).
   Step observe(const Eigen::Ref<const Eigen::VectorXd>& y,
                const Eigen::Ref<const Eigen::VectorXd>& u,
-               const Eigen::Ref<const Eigen::VectorXd>& y_next, std::int64_t k);
+               const Eigen::Ref<const Eigen::VectorXd>& y_next,
+               const Eigen::Ref<const Eigen::VectorXd>& excitation, std::int64_t k);
+  /// As above with no excitation known (a zero sample: the instrumental estimator then has the
+  /// delayed instruments only).
+  Step observe(const Eigen::Ref<const Eigen::VectorXd>& y,
+               const Eigen::Ref<const Eigen::VectorXd>& u,
+               const Eigen::Ref<const Eigen::VectorXd>& y_next, std::int64_t k) {
+    return observe(y, u, y_next, no_excitation_, k);
+  }
   /// The current model: the estimate (valid once a first solve succeeded), or with a prior the
   /// prior until then and the intersection of both afterwards.
   const sysid::UncertainModel& model() const {
@@ -62,7 +73,8 @@ class ModelHandoff {
   void hand_on(const sysid::UncertainModel& est);
   void offer_model_gain();
 
-  std::unique_ptr<sysid::LeastSquaresIdentifier> identifier_;
+  std::unique_ptr<sysid::Identifier> identifier_;
+  Eigen::VectorXd no_excitation_;
   safety::SafetyFilter& filter_;
   Eigen::Index n_, p_;
   interval::IntervalModel imodel_;

@@ -83,7 +83,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
       env.step(u, y_next);
       const double t_next = static_cast<double>(s + 1) * spec.dt;
       if (handoff.enabled())
-        rec.identification(k, t_next, handoff.observe(y, u, y_next, k), handoff.model());
+        rec.identification(k, t_next, handoff.observe(y, u, y_next, agent.excitation(), k), handoff.model());
       const agent::UpdateOutcome outcome = agent.observe(y, cost, y_next);
       if (outcome.attempted()) rec.update(t_next, outcome, agent);
       y.swap(y_next);

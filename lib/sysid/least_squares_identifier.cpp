@@ -15,17 +15,6 @@ Regression::Form form_for(Window w) {
   return w == Window::kSliding ? Regression::Form::kGram : Regression::Form::kSquareRoot;
 }
 
-std::int64_t first_estimate_count(double sample_factor, Eigen::Index n, Eigen::Index m,
-                                  Eigen::Index p) {
-  const double count = sample_factor * static_cast<double>(p * p + n * (n + m));
-  // 0.7 · 10 = 7.000000000000001 in floating point: a product within rounding of an integer is
-  // that integer, not the next one.
-  const double nearest = std::round(count);
-  if (std::abs(count - nearest) <= 1e-9 * std::max(1.0, nearest)) {
-    return static_cast<std::int64_t>(nearest);
-  }
-  return static_cast<std::int64_t>(std::ceil(count));
-}
 
 void check_size(const char* what, Eigen::Index got, Eigen::Index expected) {
   if (got != expected) {
@@ -37,6 +26,20 @@ void check_size(const char* what, Eigen::Index got, Eigen::Index expected) {
 }
 
 }  // namespace
+
+namespace detail {
+std::int64_t first_estimate_count(double sample_factor, Eigen::Index n, Eigen::Index m,
+                                  Eigen::Index p) {
+  const double count = sample_factor * static_cast<double>(p * p + n * (n + m));
+  // 0.7 · 10 = 7.000000000000001 in floating point: a product within rounding of an integer is
+  // that integer, not the next one.
+  const double nearest = std::round(count);
+  if (std::abs(count - nearest) <= 1e-9 * std::max(1.0, nearest)) {
+    return static_cast<std::int64_t>(nearest);
+  }
+  return static_cast<std::int64_t>(std::ceil(count));
+}
+}  // namespace detail
 
 bool IdentifierOptions::is_valid(std::string* why) const {
   std::ostringstream os;
@@ -52,6 +55,8 @@ bool IdentifierOptions::is_valid(std::string* why) const {
     os << "min_rcond: " << min_rcond << " must be in [0, 1)";
   } else if (update_every < 1) {
     os << "update_every: " << update_every << " must be >= 1";
+  } else if (estimator == Estimator::kInstrumental && window != Window::kGrowing) {
+    os << "window: the instrumental estimator supports the growing window only";
   } else {
     return true;
   }
@@ -90,7 +95,7 @@ LeastSquaresIdentifier::LeastSquaresIdentifier(const IdentifierOptions& options,
       m_(m),
       p_(p),
       multiplier_(bound_multiplier(options)),
-      first_estimate_after_(first_estimate_count(options.sample_factor, n, m, p)),
+      first_estimate_after_(detail::first_estimate_count(options.sample_factor, n, m, p)),
       plant_(n + m, n, form_for(options.window)),
       row_plant_(2 * n + m),
       row_reference_(2 * p) {

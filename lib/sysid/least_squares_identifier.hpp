@@ -25,6 +25,7 @@
 #include <optional>
 #include <string>
 
+#include "sysid/identifier.hpp"
 #include "sysid/regression.hpp"
 #include "sysid/uncertain_model.hpp"
 
@@ -33,8 +34,12 @@ namespace scl::sysid {
 enum class Window { kGrowing, kSliding, kForgetting };
 /// Half-width √3·σ (uniform) or λ·σ (normal; NOT λ·σ², the authors' unit bug).
 enum class BoundType { kUniform, kNormal };
+/// Least squares on the measured regressor, or the instrumental-variable estimator of
+/// instrumental_identifier.hpp (consistent under white measurement noise; growing window only).
+enum class Estimator { kLeastSquares, kInstrumental };
 
 struct IdentifierOptions {
+  Estimator estimator{Estimator::kLeastSquares};
   Window window{Window::kGrowing};
   int window_length{1000};   ///< samples, sliding window
   double forgetting{0.995};  ///< λ_f in (0, 1], exponential forgetting
@@ -53,10 +58,16 @@ struct IdentifierOptions {
   bool is_valid(std::string* why = nullptr) const;
 };
 
+namespace detail {
+/// ceil(sample_factor · (p² + n(n+m))), a product within rounding of an integer not rounded up.
+std::int64_t first_estimate_count(double sample_factor, Eigen::Index n, Eigen::Index m,
+                                  Eigen::Index p);
+}  // namespace detail
+
 /// √3 (uniform) or λ (normal): half-width = multiplier · parameter standard deviation.
 double bound_multiplier(const IdentifierOptions& options);
 
-class LeastSquaresIdentifier {
+class LeastSquaresIdentifier final : public Identifier {
  public:
   /// n states, m inputs, p reference states (p = 0: no reference; F is 0×0).
   /// @throws std::invalid_argument for invalid options, n < 1, m < 0, p < 0, or a sliding window
@@ -76,13 +87,22 @@ class LeastSquaresIdentifier {
                const Eigen::Ref<const Eigen::VectorXd>& x_next,
                const Eigen::Ref<const Eigen::VectorXd>& r,
                const Eigen::Ref<const Eigen::VectorXd>& r_next);
+  /// Identifier::observe: least squares has no use for exogenous instruments (ignored).
+  bool observe(const Eigen::Ref<const Eigen::VectorXd>& x,
+               const Eigen::Ref<const Eigen::VectorXd>& u,
+               const Eigen::Ref<const Eigen::VectorXd>& x_next,
+               const Eigen::Ref<const Eigen::VectorXd>& r,
+               const Eigen::Ref<const Eigen::VectorXd>& r_next,
+               const Eigen::Ref<const Eigen::VectorXd>& /*exogenous*/) override {
+    return observe(x, u, x_next, r, r_next);
+  }
 
-  const UncertainModel& model() const { return model_; }
+  const UncertainModel& model() const override { return model_; }
   /// ceil(sample_factor · (p² + n(n+m))): the number of samples after which the first estimate is
   /// computed (products that are integers up to rounding are not rounded up).
   std::int64_t first_estimate_after() const { return first_estimate_after_; }
   /// Forgets everything (new stage); the options and sizes are kept.
-  void reset();
+  void reset() override;
 
   const IdentifierOptions& options() const { return options_; }
   /// Samples ignored for a non-finite entry since construction or reset().
@@ -97,7 +117,7 @@ class LeastSquaresIdentifier {
   double reference_rcond() const { return p_ > 0 ? reference_->rcond() : 1.0; }
 
   /// Number of solves attempted so far (changes when the model may have changed).
-  std::int64_t updates() const { return updates_; }
+  std::int64_t updates() const override { return updates_; }
 
  private:
   void update();
