@@ -503,6 +503,33 @@ TEST_CASE("the set representation and closeness search options load, and round-t
   CHECK(filtered > 0);
 }
 
+TEST_CASE("sysid.estimator loads, round-trips, and rejects a bad value or a non-growing window") {
+  const std::string path = std::string(SCL_SOURCE_DIR) + "/configs/msd/safe_curriculum.yaml";
+  const RunSpec iv = scl::config::load_file(path, {"defaults.sysid.estimator=instrumental"});
+  for (const auto& st : iv.stages)
+    CHECK(st.sysid.options.estimator == scl::sysid::Estimator::kInstrumental);
+  const std::string text = to_yaml(iv);
+  CHECK(text.find("estimator: instrumental") != std::string::npos);
+  const RunSpec back = load_string(text, "resolved.yaml");
+  CHECK(to_yaml(back) == text);
+  const RunSpec ls = scl::config::load_file(path, {"defaults.sysid.estimator=least_squares"});
+  for (const auto& st : ls.stages)
+    CHECK(st.sysid.options.estimator == scl::sysid::Estimator::kLeastSquares);
+  // The default is not written: least-squares configs resolve as before the option existed.
+  const std::string ls_text = to_yaml(ls);
+  const std::size_t sysid_at = ls_text.find("sysid: {");
+  REQUIRE(sysid_at != std::string::npos);
+  CHECK(ls_text.substr(sysid_at, ls_text.find('\n', sysid_at) - sysid_at).find("estimator") ==
+        std::string::npos);
+  CHECK_THROWS_WITH(scl::config::load_file(path, {"defaults.sysid.estimator=ols"}),
+                    Catch::Matchers::Contains(
+                        "sysid.estimator: expected least_squares or instrumental, got \"ols\""));
+  CHECK_THROWS_WITH(
+      scl::config::load_file(path, {"defaults.sysid.estimator=instrumental",
+                                    "defaults.sysid.window=forgetting"}),
+      Catch::Matchers::Contains("the instrumental estimator supports the growing window only"));
+}
+
 TEST_CASE("file errors: missing file, syntax errors, duplicate keys, several documents") {
   CHECK_THROWS_WITH(scl::config::load_file("/nonexistent/x.yaml"),
                     Catch::Matchers::StartsWith("/nonexistent/x.yaml: cannot open config file: "));

@@ -11,7 +11,7 @@
 //    saturation, the reference's initial state;
 //  - interval::Propagator::set_model, step, policy_input, project;
 //  - safety::Sherpa::observe, filter (every mode), set_model;
-//  - sysid::LeastSquaresIdentifier::observe for every window;
+//  - sysid::LeastSquaresIdentifier::observe for every window, InstrumentalIdentifier::observe;
 //  - the stage runner's step loop with recording, kernel updates (and their closed-loop radius)
 //    and episode resets, for every config in configs/: from its second step to its last (the
 //    window is opened from the progress hook, which runs after a step).
@@ -39,6 +39,7 @@
 #include "safety/sherpa.hpp"
 #include "signal/excitation.hpp"
 #include "signal/reference.hpp"
+#include "sysid/instrumental_identifier.hpp"
 #include "sysid/least_squares_identifier.hpp"
 
 #ifndef EIGEN_RUNTIME_NO_MALLOC
@@ -400,6 +401,42 @@ TEST_CASE("identifier: observe() for every window", "[no_malloc][sysid]") {
     CHECK(valid > 0);
     CHECK(id.model().samples == 0);
   }
+}
+
+TEST_CASE("instrumental identifier: observe()", "[no_malloc][sysid]") {
+  namespace t = scl::sysid::test;
+  scl::Rng rng(92);
+  const t::System sys = t::random_system(rng, 6, 3);
+  t::SimOptions sim;
+  sim.process_noise = 0.05;
+  const t::Data d = t::simulate(sys, 1600, rng, sim);
+  const VectorXd zero_u = VectorXd::Zero(3);
+  VectorXd bad = d.X.col(0);
+  bad(2) = std::numeric_limits<double>::quiet_NaN();
+  scl::sysid::IdentifierOptions o;
+  o.estimator = scl::sysid::Estimator::kInstrumental;
+  o.sample_factor = 1.0;
+  scl::sysid::InstrumentalIdentifier id(o, 6, 3, 2, 3);
+  long eigen = 0, news = 0;
+  int valid = 0;
+  {
+    NoAllocation guard;
+    // Open loop: the input itself is exogenous.
+    for (Index k = 0; k < 1200; ++k)
+      valid += id.observe(d.X.col(k), d.U.col(k), d.X_next.col(k), d.R.col(k), d.R_next.col(k),
+                          d.U.col(k));
+    id.observe(bad, d.U.col(0), d.X_next.col(0), d.R.col(0), d.R_next.col(0), d.U.col(0));
+    for (Index k = 1200; k < 1600; ++k)  // singular: failed solves
+      id.observe(d.X.col(k), zero_u, d.X_next.col(k), d.R.col(k), d.R_next.col(k), zero_u);
+    id.reset();
+    eigen = guard.eigen();
+    news = guard.news();
+  }
+  CHECK(eigen == 0);
+  CHECK(news == 0);
+  CHECK(valid > 0);
+  CHECK(id.failed_solves() == 0);  // reset
+  CHECK(id.model().samples == 0);
 }
 
 TEST_CASE("stage runner: the step loop with recording, for every config", "[no_malloc][experiment]") {
