@@ -38,7 +38,6 @@ class Identifier {
 /// `exogenous` exogenous signals per sample (used by the instrumental estimator only).
 /// @throws std::invalid_argument as the chosen identifier's constructor.
 std::unique_ptr<Identifier> make_identifier(const IdentifierOptions& options, Eigen::Index n,
-                                            Eigen::Index m, Eigen::Index p,
-                                            Eigen::Index exogenous);
+                                            Eigen::Index m, Eigen::Index p, Eigen::Index exogenous);
 
 }  // namespace scl::sysid

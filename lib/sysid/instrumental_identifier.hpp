@@ -97,7 +97,8 @@ class InstrumentalIdentifier final : public Identifier {
   bool have_phi_prev_{false}, have_s_prev_{false};
   double count_{0.0}, pairs_{0.0};
   // Solve workspace (sized at construction).
-  Eigen::MatrixXd tz_, tz_inv_, x_, xs_, tm_, tm_inv_, minv_, h_, hz_, theta_new_, c_, cw_, g1_, work_;
+  Eigen::MatrixXd tz_, tz_inv_, x_, xs_, tm_, tm_inv_, minv_, h_, hz_, theta_new_, c_, cw_, g1_,
+      work_;
   Eigen::VectorXd dz_, dm_, d00_, d10_, d11_, ones_;
   Eigen::VectorXd noise_var_, noise_new_;
   double rcond_zz_{0.0}, rcond_m_{0.0};
