@@ -13,7 +13,8 @@
 //  - safety::Sherpa::observe, filter (every mode), set_model;
 //  - sysid::LeastSquaresIdentifier::observe for every window, InstrumentalIdentifier::observe;
 //  - the stage runner's step loop with recording, kernel updates (and their closed-loop radius)
-//    and episode resets, for every config in configs/: from its second step to its last (the
+//    and episode resets, for every config in configs/ (and msd/safe_curriculum with
+//    sysid.estimator: instrumental): from its second step to its last (the
 //    window is opened from the progress hook, which runs after a step).
 // Not checked: stage set-up, the first step and the metrics after the loop (once per stage).
 #include <algorithm>
@@ -23,6 +24,7 @@
 #include <limits>
 #include <spdlog/spdlog.h>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "../sysid/sysid_test_util.hpp"
@@ -448,8 +450,13 @@ TEST_CASE("stage runner: the step loop with recording, for every config", "[no_m
   REQUIRE(configs.size() >= 9);
   // The production logger path: debug messages (rejected epochs) are filtered, not formatted.
   spdlog::default_logger_raw()->set_level(spdlog::level::warn);
-  for (const fs::path& file : configs) {
-    scl::experiment::RunSpec spec = scl::config::load_file(file.string());
+  // Every config as shipped, and the MSD safe curriculum with the instrumental identifier.
+  std::vector<std::pair<fs::path, std::vector<std::string>>> cases;
+  for (const fs::path& file : configs) cases.push_back({file, {}});
+  cases.push_back({fs::path(SCL_SOURCE_DIR) / "configs/msd/safe_curriculum.yaml",
+                   {"defaults.sysid.estimator=instrumental"}});
+  for (const auto& [file, sets] : cases) {
+    scl::experiment::RunSpec spec = scl::config::load_file(file.string(), sets);
     // Short stages keep the test fast (also under the sanitizers), long enough for several
     // kernel updates, the first identified model and the safety filter's decisions.
     for (auto& s : spec.stages) s.duration = std::min(s.duration, 12.0);
@@ -492,7 +499,7 @@ TEST_CASE("stage runner: the step loop with recording, for every config", "[no_m
       expected_steps += rec.steps - (rec.metrics.diverged ? 2 : 1);
     };
     const scl::experiment::RunRecord record = scl::experiment::run(spec, "test", opts);
-    INFO(file.string());
+    INFO(file.string() << (sets.empty() ? "" : " --set " + sets.front()));
     CHECK(window.eigen == 0);
     CHECK(window.news == 0);
     CHECK(ended_open == 0);
