@@ -66,6 +66,24 @@ int drive(Environment& env, ModelHandoff& handoff, int steps, std::int64_t* firs
   return new_models;
 }
 
+// As drive(), passing the input as the excitation (open loop: all of it is exogenous), or not.
+void drive_instrumental(Environment& env, ModelHandoff& handoff, int steps, bool excitation) {
+  Rng rng(11);
+  const Eigen::Index nx = env.x().size() + env.reference().p();
+  Eigen::VectorXd y(nx), y_next(nx), u(1);
+  env.reset(y);
+  for (int k = 0; k < steps; ++k) {
+    u(0) = rng.uniform(-2.0, 2.0);
+    env.step(u, y_next);
+    if (excitation) {
+      handoff.observe(y, u, y_next, u, k);
+    } else {
+      handoff.observe(y, u, y_next, k);
+    }
+    y.swap(y_next);
+  }
+}
+
 }  // namespace
 
 TEST_CASE("identifier hand-off: a known model becomes the filter's interval model",
@@ -135,4 +153,44 @@ TEST_CASE("identifier hand-off: off without a filter or sysid.enabled", "[experi
   sysid.sysid.enabled = true;
   ModelHandoff on(sysid, agent.task(), agent.supervisor_K(), filter);
   CHECK(on.enabled());
+}
+
+TEST_CASE("identifier hand-off: the instrumental estimator gets the excitation as an instrument",
+          "[experiment]") {
+  StageSpec spec = identified_stage(false);
+  spec.sysid.options.estimator = sysid::Estimator::kInstrumental;
+  const Eigen::Index n = 2;
+  {  // Noise-free: exact.
+    Environment env(spec, 1, 0);
+    LearningAgent agent(spec, env, nullptr, 1, 0);
+    RecordingFilter filter;
+    ModelHandoff handoff(spec, agent.task(), agent.supervisor_K(), filter);
+    drive_instrumental(env, handoff, 400, true);
+    const interval::IntervalModel& im = filter.model_;
+    REQUIRE(filter.models > 1);
+    CHECK((im.Tc.topLeftCorner(n, n) - env.model().A).cwiseAbs().maxCoeff() < kModelTolerance);
+    CHECK((im.Bc.topRows(n) - env.model().B).cwiseAbs().maxCoeff() < kModelTolerance);
+    CHECK(im.Tr.maxCoeff() < kModelTolerance);
+  }
+  // Measurement noise: a white open-loop input is not predicted by the past, so without the
+  // excitation the B column has no relevant instrument (rejected, or far wider bounds).
+  spec.noise.std = {1e-3};
+  double width[2] = {0.0, 0.0};
+  for (const bool excitation : {true, false}) {
+    Environment env(spec, 1, 0);
+    LearningAgent agent(spec, env, nullptr, 1, 0);
+    RecordingFilter filter;
+    ModelHandoff handoff(spec, agent.task(), agent.supervisor_K(), filter);
+    drive_instrumental(env, handoff, 4000, excitation);
+    width[excitation ? 0 : 1] =
+        filter.models > 0 ? filter.model_.Br.topRows(n).maxCoeff() : 1e300;
+    if (excitation) {
+      REQUIRE(filter.models > 1);
+      CHECK(((filter.model_.Bc.topRows(n) - env.model().B).cwiseAbs().array() <=
+             filter.model_.Br.topRows(n).array())
+                .all());
+    }
+  }
+  INFO("largest B half-width with the excitation " << width[0] << ", without " << width[1]);
+  CHECK(width[1] > 10.0 * width[0]);
 }
