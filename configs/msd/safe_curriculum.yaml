@@ -20,7 +20,17 @@
 # a certificate, and the search work drops by a third (sweep wall time −28 %; `scl bench`:
 # SHERPA costs ~4.2x instead of ~5.4x the filter-off run). On seeds 1–200: 91.0 % (2), 96.0 %
 # (1), no FSS step in either.
-# For the thesis' identifier use --set defaults.sysid.sample_factor=9 --set defaults.sysid.bound=uniform.
+# scl option, on here (issue 17): sysid.estimator: instrumental, lambda: 4 — least squares on the
+#    noisy measurements is biased (errors in variables; the feedback makes u_k correlated with
+#    the noise too), so its 3σ bounds held every true parameter of stage 3 in only 69.7 % of the
+#    recorded steps (seeds 1–200); wider bounds do not cure a bias (λ = 4: 92.6 %). The
+#    instrumental estimator (2SLS with instruments [y_{k−1}; u_{k−1}; e_k], MA(1) sandwich
+#    covariance; README "Identification under noise") is consistent and its σ is calibrated
+#    (final errors / σ: standard deviation 0.99 over 50 runs), so λ is chosen for simultaneous
+#    coverage of stage 3's 58 parameters: at λ = 3 all of them hold in 84.7 % of the steps
+#    (0.9973⁵⁸ ≈ 86 %), at λ = 4 in 99.3 % (seeds 1–1000: 99.65 / 99.43 / 99.28 % in stages 1–3).
+#    `--set defaults.sysid.estimator=least_squares --set defaults.sysid.lambda=3` for the identifier before issue 17.
+# For the thesis' identifier use --set defaults.sysid.estimator=least_squares --set defaults.sysid.sample_factor=9 --set defaults.sysid.bound=uniform.
 # scl extension, on here: sysid.carry (issue 17) — stages 2 and 3 start from the previous stage's
 # final interval model, by signal name (carried entries widened by 0.01; the new mass's entries
 # I ± 1 and 0 ± 1), intersected with every solve, so SHERPA is active from their first step
@@ -81,7 +91,7 @@ defaults:
   fatal_bounds:
     - {state: m3.x, range: [-0.5, 0.5]}
   transfer: {enabled: true, new_entries: identity}
-  sysid: {window: growing, sample_factor: 2, bound: normal, lambda: 3, carry: {enabled: true}}
+  sysid: {window: growing, estimator: instrumental, sample_factor: 2, bound: normal, lambda: 4, carry: {enabled: true}}
   safety:
     type: sherpa
     restricted: [m3.x]

@@ -1,4 +1,4 @@
-# expect: stages[0].safety.last_resort: expected backup_gain, zero or pass_through (model_gain needs model_backup: true), got model_gain
+# expect: stages[0].safety.last_resort: expected backup_gain, zero, pass_through or held_policy (model_gain needs model_backup: true), got model_gain
 stages:
   - dt: 0.01
     duration: 10
