@@ -114,10 +114,7 @@ bool Sherpa::certify_from(const Eigen::Ref<const Eigen::VectorXd>& mid, const Ei
     // The model gain on the agent rows, the policy's (supervisor) rows elsewhere.
     candidate_ = K_policy;
     for (int r : p_.agent_rows) candidate_.row(r) = model_K_.row(r);
-    if (attempt(candidate_, BackupSource::kModelGain, -1)) {
-      model_gain_certified_ = true;
-      return true;
-    }
+    if (attempt(candidate_, BackupSource::kModelGain, -1)) return true;
   }
   for (int s = 0; s < store_size_ && *tried < p_.backup_tries; ++s)
     if (attempt(store_[static_cast<std::size_t>(s)], BackupSource::kStored, s)) return true;
@@ -262,13 +259,7 @@ void Sherpa::last_resort(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u, Dec
       d.backup_source = BackupSource::kHeldPolicy;
       break;
     case LastResort::kModelGain:
-      // Only once a model gain has certified a backup projection on the interval model (in
-      // this stage): an early model's certainty-equivalent gain can be far off (MSD seed 344:
-      // from 20 samples it pushed the mass into the FSS at saturation). Not reset when the gain
-      // is recomputed: requiring each new gain to certify again before it may serve as the last
-      // resort put a mass into the FSS in MSD seed 177's stage 2, whose agent updates were
-      // rejected and whose last certified backup drifted out.
-      if (have_model_gain_ && model_gain_certified_) {
+      if (have_model_gain_) {
         apply_gain(model_K_, in, u);
         d.backup_source = BackupSource::kModelGain;
       } else {

@@ -27,12 +27,10 @@ enum class LastResort {
   kBackupGain,   ///< the last certified backup gain, else the agent's gain (default)
   kZeroInput,    ///< agent inputs to zero
   kPassThrough,  ///< apply the agent's proposal (the original's behaviour; must be chosen)
-  /// The model-based gain (set_model_gain) once a model gain has certified a backup projection
-  /// (SherpaParams::model_backup tries it as the second candidate), else as kBackupGain.
-  kModelGain,
+  kModelGain,    ///< the model-based gain (set_model_gain), else as kBackupGain
   /// StepInput::K_fallback, the trusted policy (transfer.hold's held policy, which the stage
-  /// then flies again until the filter would approve the agent); as kBackupGain's fallback to
-  /// the agent's gain when the stage gives none (K_fallback = K_policy).
+  /// then flies again until the filter would approve the agent); K_policy when the stage gives
+  /// none (K_fallback nullptr).
   kHeldPolicy,
 };
 
@@ -91,7 +89,7 @@ class Sherpa final : public SafetyFilter {
   /// The model-based candidate (m x (n+p), full plant gain; only the agent rows are used).
   /// Copies into preallocated storage.
   void set_model_gain(const Eigen::Ref<const Eigen::MatrixXd>& K) override;
-  void clear_model_gain() override { have_model_gain_ = model_gain_certified_ = false; }
+  void clear_model_gain() override { have_model_gain_ = false; }
   bool would_approve(const StepInput& in, const Eigen::Ref<const Eigen::VectorXd>& u) override;
   const SafeSet* sss() const override { return &sss_; }
   bool has_model_gain() const { return have_model_gain_; }
@@ -138,7 +136,6 @@ class Sherpa final : public SafetyFilter {
   bool have_plan_gain_{false};
   Eigen::MatrixXd model_K_;              ///< model-based candidate
   bool have_model_gain_{false};
-  bool model_gain_certified_{false};     ///< a model gain has certified a projection
 };
 
 }  // namespace scl::safety

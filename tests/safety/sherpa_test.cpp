@@ -263,11 +263,10 @@ TEST_CASE("model backup: the model gain contains a destabilising agent more ofte
   CHECK(last_resort[1] < last_resort[0]);
 }
 
-TEST_CASE("last resort model_gain applies the model gain once it has certified a backup", "[safety]") {
+TEST_CASE("last resort model_gain applies the model gain when nothing is certified", "[safety]") {
   SherpaParams p = params();
   p.model_backup = true;
   p.last_resort = LastResort::kModelGain;
-  p.h_min = 15;  // a saturated push away leaves the SSS before it could end close
   Sherpa filter(p, 3);
   filter.set_model(double_integrator());
   // Nothing observed: the SSS is empty, so no successor is inside it and nothing certifies.
@@ -277,66 +276,27 @@ TEST_CASE("last resort model_gain applies the model gain once it has certified a
   Decision d = filter.filter(StepInput{X, stabilising_gain(), e}, u);
   CHECK(d.mode == Mode::kLastResort);
   CHECK(d.backup_source == BackupSource::kAgentGain);  // no model gain yet: the agent's gain
-  Eigen::MatrixXd K_model = stabilising_gain(), K_bad(1, 2);
-  K_bad << -20.0, -20.0;  // pushes away at saturation: never certifies
+  Eigen::MatrixXd K_model(1, 2);
+  K_model << 1.0, 1.0;
   filter.set_model_gain(K_model);
   u(0) = 1.0;
-  d = filter.filter(StepInput{X, K_bad, e}, u);
-  // A model gain that has certified nothing is not applied (MSD seed 344: an early model's gain
-  // pushed the mass out): the agent's gain instead.
-  CHECK(d.mode == Mode::kLastResort);
-  CHECK(d.backup_source == BackupSource::kAgentGain);
-  CHECK(u(0) == Approx(std::min(1.0, -K_bad.row(0).dot(X))));
-  // Near visited states the model gain certifies as the backup of a suggested action ...
-  for (int k = 0; k < 30; ++k) {
-    Eigen::VectorXd v(2);
-    v << 0.1 * std::sin(0.3 * k), 0.1 * std::cos(0.3 * k);
-    filter.observe(v);
-  }
-  X << 0.05, 0.0;
-  u(0) = 0.0;
-  d = filter.filter(StepInput{X, K_bad, e}, u);
-  REQUIRE((d.mode == Mode::kApprove || d.mode == Mode::kSuggest));
-  CHECK(d.backup_source == BackupSource::kModelGain);
-  // ... so far outside the SSS, after its backup, the last resort applies it.
-  X << 0.5, 0.4;
-  for (int k = 0; k <= p.h_max; ++k) {
-    u(0) = 1.0;
-    d = filter.filter(StepInput{X, K_bad, e}, u);
-    if (d.mode != Mode::kBackup) break;
-  }
+  d = filter.filter(StepInput{X, stabilising_gain(), e}, u);
   CHECK(d.mode == Mode::kLastResort);
   CHECK(d.backup_source == BackupSource::kModelGain);
-  CHECK(u(0) == Approx(std::max(-1.0, -K_model.row(0).dot(X))));
-  // A recomputed model gain is applied at once (the model earned trust by certifying); a
-  // cleared one no longer, and a filter whose model gain never certified keeps the fallback.
-  Eigen::MatrixXd K_new(1, 2);
-  K_new << 0.1, 0.1;
-  filter.set_model_gain(K_new);
-  u(0) = 1.0;
-  d = filter.filter(StepInput{X, K_bad, e}, u);
-  CHECK(d.mode == Mode::kLastResort);
-  CHECK(d.backup_source == BackupSource::kModelGain);
-  CHECK(u(0) == Approx(-K_new.row(0).dot(X)));
-  filter.clear_model_gain();
-  filter.set_model_gain(K_new);
-  u(0) = 1.0;
-  d = filter.filter(StepInput{X, K_bad, e}, u);
-  CHECK(d.mode == Mode::kLastResort);
-  CHECK(u(0) == Approx(std::max(-1.0, -K_model.row(0).dot(X))));  // the last certified backup
+  CHECK(u(0) == Approx(-0.3));
   // excite_last_resort adds the excitation sample to the last resort, within the bounds.
   {
     SherpaParams q = p;
     q.excite_last_resort = true;
-    q.last_resort = LastResort::kZeroInput;
     Sherpa excited(q, 3);
     excited.set_model(double_integrator());
+    excited.set_model_gain(K_model);
     Eigen::VectorXd e1(1);
     e1(0) = 0.25;
     u(0) = 1.0;
     Decision de = excited.filter(StepInput{X, stabilising_gain(), e1}, u);
     CHECK(de.mode == Mode::kLastResort);
-    CHECK(u(0) == Approx(0.25));
+    CHECK(u(0) == Approx(-0.05));
     e1(0) = 1e6;
     u(0) = 1.0;
     (void)excited.filter(StepInput{X, stabilising_gain(), e1}, u);
