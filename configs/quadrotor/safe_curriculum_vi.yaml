@@ -23,6 +23,11 @@
 #    (not the last certified backup gain, which was certified from another state for a finite
 #    horizon: with it, 6 of 30 runs put θ in the FSS about 1.5 s after the pitch stage handed
 #    over), and the stage holds again until the filter would approve the agent.
+#  - safety.last_resort_search_every: 4 — in a run of last-resort steps only every 4th step
+#    searches for a certificate (the pitch stage spends ~27 % of its steps there, each failed
+#    search up to 101 projections of up to 120 steps). Seeds 1–10, one thread: 1 → 49.0 s wall
+#    for the 10 runs (35 simulated s per wall s), certified share 94.7 / 64.0 % (roll / pitch);
+#    4 → 15.1 s (112), 94.3 / 64.5 %; 10 → 10.7 s, 94.1 / 62.5 %.
 #  - safety.excite_last_resort: the uncertified last resort adds the agent's excitation, as in
 #    the MSD safe curriculum; without it the agent rows are unexcited through long runs of last
 #    resorts, the VI epochs are rejected as rank-deficient and VI stalls far from K*.
@@ -79,6 +84,7 @@ stages:
       excite_last_resort: true
       include_supervisor: true
       last_resort: held_policy
+      last_resort_search_every: 4
     agent: {inputs: [tau_z, tau_x]}
     # PE amplitudes for [f_t, tau_x, tau_y, tau_z]
     excitation: {type: multisine, amplitude: [13.0, 5.0, 5.0, 15.0], f_lo: 7.957747154594767, f_hi: 15.915494309189533, tones: 10}
@@ -108,6 +114,7 @@ stages:
       excite_last_resort: true
       include_supervisor: true
       last_resort: held_policy
+      last_resort_search_every: 4
     agent: {inputs: [tau_z, tau_x, tau_y]}
     # PE amplitudes for [f_t, tau_x, tau_y, tau_z]
     excitation: {type: multisine, amplitude: [13.0, 5.0, 5.0, 15.0], f_lo: 7.957747154594767, f_hi: 15.915494309189533, tones: 10}
