@@ -38,6 +38,8 @@
 # stages 2–3 0 (5 runs in all stages and 4 before stage 3's first model without it), one run
 # (seed 344, stage 1, which has nothing to carry) with 23; stabilising after stage 3 1000/1000
 # (94.0 % without); certified share of the filter-active steps 94.3 % (stage 2), 89.9 % (stage 3).
+# With the instrumental identifier above (as shipped), seeds 1–1000: no run with an FSS step in any
+# stage, 1000/1000 stabilising after every stage, certified share 99.9 / 97.2 / 96.1 %.
 # `--set defaults.sysid.carry.enabled=false` restores the unfiltered start of each stage.
 # SHERPA, Table 8.2: 10 backup candidates per certification, 10 action tries, backup store of 10,
 # projection 16–21 steps (the authors' code accepts 16–21 for the thesis' "20"), FSS ±0.5 m on
