@@ -71,15 +71,7 @@ bool equilibrated_cholesky(const Eigen::Ref<const Eigen::MatrixXd>& G, bool allo
 // κ(G̃) ≈ κ(T)², the criterion of Regression::rcond()).
 double inverse_rcond(const Eigen::MatrixXd& T, Eigen::MatrixXd& Tinv) {
   const Eigen::Index q = T.rows();
-  Tinv.setZero();
-  for (Eigen::Index j = 0; j < q; ++j) {
-    Tinv(j, j) = 1.0 / T(j, j);
-    for (Eigen::Index i = j - 1; i >= 0; --i) {
-      double sum = 0.0;
-      for (Eigen::Index l = i + 1; l <= j; ++l) sum += T(i, l) * Tinv(l, j);
-      Tinv(i, j) = -sum / T(i, i);
-    }
-  }
+  detail::upper_triangular_inverse(T, Tinv);
   double norm_t = 0.0, norm_inv = 0.0;
   for (Eigen::Index j = 0; j < q; ++j) {
     norm_t = std::max(norm_t, T.col(j).head(j + 1).cwiseAbs().sum());
@@ -164,14 +156,7 @@ void InstrumentalIdentifier::reset() {
   failed_solves_ = 0;
   plant_solved_ = false;
   reference_solved_ = (p_ == 0);
-  model_.A.setZero();
-  model_.B.setZero();
-  model_.F.setZero();
-  model_.dA.setZero();
-  model_.dB.setZero();
-  model_.dF.setZero();
-  model_.valid = false;
-  model_.samples = 0;
+  model_.clear();
 }
 
 bool InstrumentalIdentifier::observe(const Eigen::Ref<const Eigen::VectorXd>& x,

@@ -131,14 +131,7 @@ void LeastSquaresIdentifier::reset() {
   failed_solves_ = 0;
   plant_solved_ = false;
   reference_solved_ = (p_ == 0);
-  model_.A.setZero();
-  model_.B.setZero();
-  model_.F.setZero();
-  model_.dA.setZero();
-  model_.dB.setZero();
-  model_.dF.setZero();
-  model_.valid = false;
-  model_.samples = 0;
+  model_.clear();
 }
 
 bool LeastSquaresIdentifier::observe(const Eigen::Ref<const Eigen::VectorXd>& x,

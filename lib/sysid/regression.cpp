@@ -137,16 +137,7 @@ bool Regression::invert_t11(double min_rcond) {
     colnorm_(j) = t11_.col(j).head(j + 1).norm();
     if (!(colnorm_(j) > 0.0) || t11_(j, j) == 0.0 || !std::isfinite(colnorm_(j))) return false;
   }
-  // Back substitution, column by column: T11 · rinv = I.
-  rinv_.setZero();
-  for (Eigen::Index j = 0; j < q_; ++j) {
-    rinv_(j, j) = 1.0 / t11_(j, j);
-    for (Eigen::Index i = j - 1; i >= 0; --i) {
-      double sum = 0.0;
-      for (Eigen::Index l = i + 1; l <= j; ++l) sum += t11_(i, l) * rinv_(l, j);
-      rinv_(i, j) = -sum / t11_(i, i);
-    }
-  }
+  upper_triangular_inverse(t11_, rinv_);  // T11 · rinv = I
   // κ₁ of the column-equilibrated factor R̃ = T11 D⁻¹ (R̃⁻¹ = D · T11⁻¹); κ(G̃) = κ(R̃)².
   double norm_r = 0.0;
   double norm_rinv = 0.0;
@@ -194,6 +185,19 @@ bool Regression::solve(double count, double min_rcond) {
     for (Eigen::Index i = 0; i < r_; ++i) stddev_(i, j) = std::sqrt(rss_(i) / dof * ginv_diag_(j));
   }
   return true;
+}
+
+void upper_triangular_inverse(const Eigen::MatrixXd& T, Eigen::MatrixXd& Tinv) {
+  const Eigen::Index q = T.rows();
+  Tinv.setZero();
+  for (Eigen::Index j = 0; j < q; ++j) {
+    Tinv(j, j) = 1.0 / T(j, j);
+    for (Eigen::Index i = j - 1; i >= 0; --i) {
+      double sum = 0.0;
+      for (Eigen::Index l = i + 1; l <= j; ++l) sum += T(i, l) * Tinv(l, j);
+      Tinv(i, j) = -sum / T(i, i);
+    }
+  }
 }
 
 }  // namespace scl::sysid::detail

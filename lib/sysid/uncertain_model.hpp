@@ -12,6 +12,17 @@ struct UncertainModel {
   Eigen::MatrixXd A, B, F, dA, dB, dF;
   bool valid{false};        ///< false until both regressions have been solved once
   std::int64_t samples{0};  ///< accepted samples since construction or reset()
+  /// Zeroes every entry and bound (sizes kept) and marks the model invalid with no samples.
+  void clear() {
+    A.setZero();
+    B.setZero();
+    F.setZero();
+    dA.setZero();
+    dB.setZero();
+    dF.setZero();
+    valid = false;
+    samples = 0;
+  }
 };
 
 /// Fraction of the entries of (A, B, F) with |true − estimate| <= bound + tolerance·max(1, |true|).
