@@ -193,6 +193,9 @@ std::string rejection_advice(const experiment::StageMetrics& m, const experiment
        "outweighs the signal): " +
            any_of({"update from more data (raise agent.update_every or agent.sample_factor)",
                    "raise the excitation", "use agent.instrument: lagged"})},
+      {m.rejected_no_riccati,
+       "identified models without a stabilising LQT solution (the model-based learner): " +
+           any_of({"raise the excitation", "update from more data (raise agent.update_every)"})},
   };
   const auto* worst = &reasons[0];
   for (const auto& r : reasons)
@@ -213,7 +216,8 @@ std::string stage_summary(int index, const experiment::StageRecord& rec,
       {m.rejected_ill_conditioned, "ill-conditioned"},
       {m.rejected_non_finite, "non-finite"},
       {m.rejected_singular_huu, "singular H_uu"},
-      {m.rejected_indefinite_huu, "H_uu not positive definite"}};
+      {m.rejected_indefinite_huu, "H_uu not positive definite"},
+      {m.rejected_no_riccati, "no Riccati solution of the identified model"}};
   for (const auto& [count, what] : reasons)
     if (count > 0) rejected += fmt::format("{}{} {}", rejected.empty() ? "" : ", ", count, what);
   if (!rejected.empty()) rejected = " (rejected: " + rejected + ")";
@@ -237,11 +241,11 @@ std::string stage_summary(int index, const experiment::StageRecord& rec,
         "lower agent.sample_factor or lengthen the stage.", first, rec.steps);
   }
   return fmt::format(
-      "stage {} {}: {}{} rho={:.4f} gain_error={:.3g} fss_entries={} rmse={:.4g} updates={}/{}{}{} "
-      "sim={:.1f}s wall={:.3f}s{}{}{}",
+      "stage {} {}: {}{} rho={:.4f} gain_error={:.3g} cost_subopt={:.3g} fss_entries={} rmse={:.4g} "
+      "updates={}/{}{}{} sim={:.1f}s wall={:.3f}s{}{}{}",
       index, rec.name, m.stabilising ? "stabilising" : "NOT stabilising",
       m.diverged ? fmt::format(", DIVERGED at t={:.2f}s", sim) : "", m.closed_loop_radius,
-      m.gain_error, m.fss_entries, m.tracking_rmse, m.updates_accepted, attempted, rejected, filter,
+      m.gain_error, m.cost_suboptimality, m.fss_entries, m.tracking_rmse, m.updates_accepted, attempted, rejected, filter,
       sim, m.wall_seconds, advice, m.note.empty() ? "" : " note: ", m.note);
 }
 

@@ -84,6 +84,7 @@ defaults:
     estimator: all_data
     instrument: lagged_2sls
     update_every: 100
+    sweeps: 1  # one VI sweep per update (what `auto` also gives the instrumental variants)
   excitation: {type: gaussian, mean: 0, std: 1.5}
   noise: {mean: 0, std: 0.0012}
   bounds: {lower: -5, upper: 5}

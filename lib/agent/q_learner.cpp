@@ -15,6 +15,7 @@ const char* to_string(UpdateStatus s) {
     case UpdateStatus::kNonFinite: return "non-finite data or solution";
     case UpdateStatus::kSingularHuu: return "singular H_uu";
     case UpdateStatus::kIndefiniteHuu: return "H_uu not positive definite";
+    case UpdateStatus::kNoRiccatiSolution: return "no stabilising Riccati solution for the identified model";
   }
   return "?";
 }
@@ -56,7 +57,10 @@ QLearner::QLearner(const LearnerOptions& options, Eigen::Index nx, Eigen::Index 
       ma_(ma),
       d_(nx + ma),
       nf_(feature_count(nx + ma)),
-      nc_(nf_ + (options.constant_feature || options.estimator == Estimator::kAllData ? 1 : 0)),
+      nc_(nf_ + (options.constant_feature || (options.estimator == Estimator::kAllData &&
+                                               options.algorithm != Algorithm::kModelBased)
+                     ? 1
+                     : 0)),
       gamma_(gamma),
       // Sized here, not assigned later: LLT(size) leaves its info() unset, and copying that
       // enum is undefined behaviour (UBSan reports it).
@@ -70,9 +74,19 @@ QLearner::QLearner(const LearnerOptions& options, Eigen::Index nx, Eigen::Index 
     throw std::invalid_argument("QLearner: sample_factor must be >= 1 (need as many samples as parameters)");
   if (!(options.forgetting > 0.0 && options.forgetting <= 1.0))
     throw std::invalid_argument("QLearner: forgetting must be in (0, 1]");
-  if (options.sweeps < 1) throw std::invalid_argument("QLearner: sweeps must be >= 1");
+  if (options.sweeps < 0) throw std::invalid_argument("QLearner: sweeps must be >= 0 (0: auto)");
+  // `auto`: least-squares VI sweeps while the data are consistent (consistent_data); the
+  // instrumental variants are for noisy data, where one sweep per update is the robust choice.
+  max_sweeps_ = options.sweeps > 0 ? options.sweeps
+                : options.algorithm == Algorithm::kValueIteration &&
+                        options.instrument == Instrument::kNone
+                    ? kAutoSweeps
+                    : 1;
+  if (!(options.sweep_tolerance >= 0.0))
+    throw std::invalid_argument("QLearner: sweep_tolerance must be >= 0");
   rows_ = static_cast<Eigen::Index>(std::ceil(options.sample_factor * static_cast<double>(nc_)));
-  const bool epoch = options.estimator == Estimator::kEpoch;
+  const bool model_based = options.algorithm == Algorithm::kModelBased;
+  const bool epoch = options.estimator == Estimator::kEpoch && !model_based;
   // The epoch estimator holds one epoch's regression; the all-data one only its statistics.
   Phi_.resize(epoch ? rows_ : 0, nc_);
   b_.resize(epoch ? rows_ : 0);
@@ -86,12 +100,26 @@ QLearner::QLearner(const LearnerOptions& options, Eigen::Index nx, Eigen::Index 
   H_candidate_.resize(d_, d_);
   h_prev_.resize(nc_);
   rhs_.resize(epoch ? rows_ : 0);
-  if (!epoch) {
+  if (!epoch && !model_based) {
     nfx_ = feature_count(nx_);
-    A1_ = Eigen::MatrixXd::Zero(nq_, nc_);
-    A2_ = Eigen::MatrixXd::Zero(nq_, nfx_);
-    bc_ = Eigen::VectorXd::Zero(nq_);
+    if (options.instrument == Instrument::kNone) {
+      nsq_ = nc_ + nfx_ + 1;
+      Rf_ = Eigen::MatrixXd::Zero(nsq_, nsq_);
+      rowbuf_ = Eigen::MatrixXd::Zero(kFoldRows, nsq_);
+      sweep_lower_.resize(nfx_);
+      fold_u_.resize(kFoldRows);
+
+    } else {
+      A1_ = Eigen::MatrixXd::Zero(nq_, nc_);
+      A2_ = Eigen::MatrixXd::Zero(nq_, nfx_);
+      bc_ = Eigen::VectorXd::Zero(nq_);
+    }
     psi_sq_ = Eigen::VectorXd::Zero(nq_);
+    if (options.algorithm == Algorithm::kValueIteration && max_sweeps_ > 1) {
+      sweep_M_.resize(nc_, nfx_);
+      sweep_h0_.resize(nc_);
+      sweep_hc_.resize(nc_);
+    }
     psi_.resize(nq_);
     reg_.resize(nc_);
     phix_.resize(nfx_);
@@ -134,6 +162,36 @@ bool QLearner::set_kernel(const Eigen::MatrixXd& H) {
   if (H.rows() != d_ || H.cols() != d_) throw std::invalid_argument("set_kernel: H must be d x d");
   H_ = H;
   return derive_gain();
+}
+
+UpdateOutcome QLearner::accept_kernel(const Eigen::Ref<const Eigen::MatrixXd>& H) {
+  UpdateOutcome out;
+  out.rank = nc_;
+  out.condition = 1.0;
+  if (H.rows() != d_ || H.cols() != d_ || !H.allFinite()) {
+    out.status = UpdateStatus::kNonFinite;
+    return out;
+  }
+  H_candidate_ = H;
+  llt_.compute(H_candidate_.bottomRightCorner(ma_, ma_));
+  out.H_uu_positive_definite = llt_.info() == Eigen::Success;
+  if (!out.H_uu_positive_definite) {
+    out.status = UpdateStatus::kIndefiniteHuu;
+    return out;
+  }
+  H_.swap(H_candidate_);
+  derive_gain();
+  out.status = UpdateStatus::kAccepted;
+  return out;
+}
+
+bool QLearner::update_due() {
+  const Eigen::Index period =
+      first_update_done_ && options_.update_every > 0 ? options_.update_every : rows_;
+  if (++filled_ < period) return false;
+  filled_ = 0;
+  first_update_done_ = true;
+  return true;
 }
 
 bool QLearner::derive_gain() {
@@ -180,7 +238,7 @@ void QLearner::solve_least_squares(const Eigen::ColPivHouseholderQR<Eigen::Matri
 UpdateOutcome QLearner::observe(const Eigen::Ref<const Eigen::VectorXd>& X,
                                 const Eigen::Ref<const Eigen::VectorXd>& u_a, double cost,
                                 const Eigen::Ref<const Eigen::VectorXd>& X_next) {
-  if (!options_.learning) return {};
+  if (!options_.learning || options_.algorithm == Algorithm::kModelBased) return {};
   if (options_.estimator == Estimator::kAllData) return observe_all_data(X, u_a, cost, X_next);
   Z_.head(nx_) = X;
   Z_.tail(ma_) = u_a;
@@ -366,7 +424,15 @@ UpdateOutcome QLearner::observe_all_data(const Eigen::Ref<const Eigen::VectorXd>
   U_prev_ = u_a;
   X_next_prev_ = X_next;
   chained_ = X.allFinite() && X_next.allFinite();
-  if (usable) {
+  if (usable && sqrt_form()) {
+    auto row = rowbuf_.row(buffered_);
+    row.head(nf_) = phi_.transpose();
+    row(nf_) = 1.0;
+    row.segment(nc_, nfx_) = phix_.transpose();
+    row(nsq_ - 1) = cost;
+    ++samples_;
+    if (++buffered_ == kFoldRows) fold_rows();
+  } else if (usable) {
     reg_.head(nf_) = phi_;
     reg_(nf_) = 1.0;
     if (options_.forgetting < 1.0) {
@@ -389,6 +455,63 @@ UpdateOutcome QLearner::observe_all_data(const Eigen::Ref<const Eigen::VectorXd>
   filled_ = 0;
   first_update_done_ = true;
   return solve_all_data();
+}
+
+// Householder reflections that zero the buffered rows B against R's diagonal, column by column
+// (the QR factorisation of [R; B] that keeps R's triangle): for column j, x = [R_jj; B_:j],
+// β = −sign(R_jj)‖x‖, u = [1; B_:j/(R_jj − β)], τ = (β − R_jj)/β, applied to the columns
+// k > j of [R_j,:; B]. 2·rows·N² flops; R stays an exact square root of the statistics up to
+// rounding of the order of the data's (backward stable), whatever their rank.
+void QLearner::fold_rows() {
+  const Eigen::Index b = buffered_;
+  if (b == 0) return;
+  buffered_ = 0;
+  auto B = rowbuf_.topRows(b);
+  if (options_.forgetting < 1.0) {
+    // The statistics are multiplied by λ per sample: R by λ^(b/2), row i by λ^((b−1−i)/2).
+    Rf_ *= std::pow(options_.forgetting, 0.5 * static_cast<double>(b));
+    for (Eigen::Index i = 0; i < b; ++i)
+      B.row(i) *= std::pow(options_.forgetting, 0.5 * static_cast<double>(b - 1 - i));
+  }
+  auto u = fold_u_.head(b);
+  for (Eigen::Index j = 0; j < nsq_; ++j) {
+    auto bj = B.col(j);
+    const double xb2 = bj.squaredNorm();
+    if (xb2 == 0.0) continue;
+    const double x0 = Rf_(j, j);
+    const double norm = std::sqrt(x0 * x0 + xb2);
+    const double beta = x0 >= 0.0 ? -norm : norm;
+    const double v0 = x0 - beta;
+    const double tau = -v0 / beta;
+    u = bj / v0;
+    Rf_(j, j) = beta;
+    bj.setZero();
+    for (Eigen::Index k = j + 1; k < nsq_; ++k) {
+      auto bk = B.col(k);
+      const double w = tau * (Rf_(j, k) + u.dot(bk));
+      Rf_(j, k) -= w;
+      bk -= w * u;
+    }
+  }
+}
+
+// The relative residual of the VI regression at the kernel the update started from (g_ holds
+// its target features): with v = [γ c e_c; γ g; 1], R v = [rhs; γ R22 g + r23; r33], where rhs is
+// the part the kernel fits and the rest the residual no kernel removes (full rank), so
+// ‖residual‖/‖target‖ = ‖R v below nc‖ / ‖R v‖. Noise-free data of an LTI plant satisfy the
+// Bellman equation of a quadratic Q exactly: the residual is rounding (measured ≤ 1e-11 on the
+// generated plants); σ = 1e-3 measurement noise gives 1e-4 and more.
+bool QLearner::consistent_data(double c_start) {
+  sweep_lower_.noalias() = Rf_.block(nc_, nc_, nfx_, nfx_).triangularView<Eigen::Upper>() * g_;
+  sweep_lower_ *= gamma_;
+  sweep_lower_ += Rf_.col(nsq_ - 1).segment(nc_, nfx_);
+  const double r33 = Rf_(nsq_ - 1, nsq_ - 1);
+  const double lower2 = sweep_lower_.squaredNorm() + r33 * r33;
+  sys_rhs_ = Rf_.col(nsq_ - 1).head(nc_);
+  sys_rhs_.noalias() += gamma_ * (Rf_.block(0, nc_, nc_, nfx_) * g_);
+  sys_rhs_ += (gamma_ * c_start) * Rf_.col(nf_).head(nc_);
+  const double total2 = lower2 + sys_rhs_.squaredNorm();
+  return total2 > 0.0 && lower2 <= kConsistentResidual * kConsistentResidual * total2;
 }
 
 void QLearner::target_kernel_features() {
@@ -437,7 +560,14 @@ UpdateOutcome QLearner::solve_all_data() {
     out.status = UpdateStatus::kRankDeficient;
     return out;
   }
-  if (!A1_.allFinite() || !A2_.allFinite() || !bc_.allFinite()) {
+  if (sqrt_form()) fold_rows();
+  // The statistics the equations are built from: for least squares R's blocks (R11, R12, r13),
+  // for the instrumental variants the cross products with the instruments.
+  const bool sq = sqrt_form();
+  const Eigen::Ref<const Eigen::MatrixXd> A1 = sq ? Rf_.topLeftCorner(nc_, nc_) : A1_.topLeftCorner(nq_, nc_);
+  const Eigen::Ref<const Eigen::MatrixXd> A2 = sq ? Rf_.block(0, nc_, nc_, nfx_) : A2_.topLeftCorner(nq_, nfx_);
+  const Eigen::Map<const Eigen::VectorXd> bc(sq ? Rf_.col(nsq_ - 1).data() : bc_.data(), nq_);
+  if (!A1.allFinite() || !A2.allFinite() || !bc.allFinite()) {
     out.status = UpdateStatus::kNonFinite;
     return out;
   }
@@ -450,12 +580,13 @@ UpdateOutcome QLearner::solve_all_data() {
     K_ = K_saved_;
     c_ = c_saved;
   };
-  for (int sweep = 0; sweep < options_.sweeps; ++sweep) {
+  int sweeps = max_sweeps_;
+  for (int sweep = 0; sweep < sweeps; ++sweep) {
     const bool vi = options_.algorithm == Algorithm::kValueIteration;
     // VI keeps the matrix A1 across sweeps (only the target changes); PI's depends on K.
     const bool factorise = sweep == 0 || !vi;
     if (factorise) {
-      sys_ = A1_;
+      sys_ = A1;
       if (!vi) {
         // φ(Z') = M φ_x(X') for Z' = S X', S = [I; −K]:
         // M_(ab),(ij) = c_ab (S_ai S_bj + S_aj S_bi) / 2 (i < j), c_ab S_ai S_bi (i = j),
@@ -473,16 +604,17 @@ UpdateOutcome QLearner::solve_all_data() {
                 Mpi_(ij, ab) = i == j ? c * S(a, i) * S(b, i)
                                       : 0.5 * c * (S(a, i) * S(b, j) + S(a, j) * S(b, i));
           }
-        for (Eigen::Index f = 0; f < nf_; ++f) G_.col(f).noalias() = A2_ * Mpi_.col(f);
+        for (Eigen::Index f = 0; f < nf_; ++f) G_.col(f).noalias() = A2 * Mpi_.col(f);
         sys_.leftCols(nf_) -= gamma_ * G_;
         sys_.col(nf_) *= 1.0 - gamma_;
       }
       // Rows by the instrument's scale (2SLS: whitened by its weight), columns by the scaled
       // matrix's norms, so the rank decision and the condition estimate do not depend on the
       // signals' units.
+      // (R's rows are already in the data's units: no row scaling.)
       for (Eigen::Index i = 0; i < nq_; ++i)
-        row_scale_(i) = psi_sq_(i) > 0.0 ? 1.0 / std::sqrt(psi_sq_(i)) : 1.0;
-      sys_ = row_scale_.asDiagonal() * sys_;
+        row_scale_(i) = !sq && psi_sq_(i) > 0.0 ? 1.0 / std::sqrt(psi_sq_(i)) : 1.0;
+      if (!sq) sys_ = row_scale_.asDiagonal() * sys_;
       if (Spp_.size() > 0 && !whiten_rows(sweep == 0)) {
         out.status = UpdateStatus::kNonFinite;
         restore();
@@ -501,31 +633,76 @@ UpdateOutcome QLearner::solve_all_data() {
       return out;
     }
     const Eigen::Index rank = out.rank;
-    if (vi) {
+    // Several VI sweeps: a sweep is affine in g (the packed SᵀH_jS). The least-norm change below
+    // gives h_{j+1} = D (N Nᵀ D⁻¹ h_0 + A⁺ W (bc + γ c_j A1_:,c + γ A2 g_j)), with A the
+    // equilibrated system, A⁺ its least-norm solve, W the row scaling (and whitening), N an
+    // orthonormal basis of A's null space (empty at full rank) and h_0 the kernel the update
+    // starts from. So h_{j+1} = h0 + γ c_j hc + γ M g_j with h0, hc and M solved once per update
+    // (nfx + 2 solves); each sweep is then one nc x nfx product. The same arithmetic as the
+    // one-sweep path up to rounding.
+    const bool affine = vi && max_sweeps_ > 1;
+    if (affine) {
+      if (sweep == 0) {
+        const auto solved = [&](const auto& column, Eigen::Ref<Eigen::VectorXd> into) {
+          sys_rhs_ = column;
+          if (!sq) sys_rhs_.array() *= row_scale_.array();
+          if (Spp_.size() > 0) whiten_rhs();
+          solve_least_squares(qr_sq_, sys_rhs_);
+          if (rank < nc_) remove_null_space_component(qr_sq_, rank);
+          into = h_.cwiseProduct(scale_);
+        };
+        for (Eigen::Index f = 0; f < nfx_; ++f) solved(A2.col(f), sweep_M_.col(f));
+        solved(A1.col(nf_), sweep_hc_);
+        if (rank < nc_) {
+          // The start kernel's null-space component, which no sweep changes.
+          scaled_previous_kernel();
+          h_ = h_prev_;
+          remove_null_space_component(qr_sq_, rank);
+          sweep_h0_ = (h_prev_ - h_).cwiseProduct(scale_);
+          solved(bc, h_prev_);  // h_prev_ as scratch
+          sweep_h0_ += h_prev_;
+        } else {
+          solved(bc, sweep_h0_);
+        }
+      }
+      target_kernel_features();
+      h_ = sweep_h0_;
+      h_ += (gamma_ * c_) * sweep_hc_;
+      h_.noalias() += gamma_ * (sweep_M_ * g_);
+    } else if (vi) {
       // VI target: c + γ (Z'ᵀ H_j Z' + c_j) summed against ψ.
       target_kernel_features();
-      sys_rhs_ = bc_;
-      sys_rhs_.noalias() += gamma_ * (A2_ * g_);
-      sys_rhs_ += (gamma_ * c_) * A1_.col(nf_);
+      sys_rhs_ = bc;
+      sys_rhs_.noalias() += gamma_ * (A2 * g_);
+      sys_rhs_ += (gamma_ * c_) * A1.col(nf_);
     } else {
-      sys_rhs_ = bc_;
+      sys_rhs_ = bc;
     }
-    sys_rhs_.array() *= row_scale_.array();
-    if (Spp_.size() > 0) whiten_rhs();
-    scaled_previous_kernel();
-    sys_rhs_.noalias() -= sys_ * h_prev_;
-    solve_least_squares(qr_sq_, sys_rhs_);  // zero change on the dependent columns
-    // The change with the least norm instead: the basic solution depends on which column the
-    // pivoting left last, and that choice changes from update to update. Along the reference
-    // invariants (r_1² + r_2²/ω² = a² with the constant) VI would then walk and grow.
-    if (rank < nc_) remove_null_space_component(qr_sq_, rank);
-    h_ += h_prev_;
-    h_.array() *= scale_.array();
+    if (!affine) {
+      if (!sq) sys_rhs_.array() *= row_scale_.array();
+      if (Spp_.size() > 0) whiten_rhs();
+      scaled_previous_kernel();
+      sys_rhs_.noalias() -= sys_ * h_prev_;
+      solve_least_squares(qr_sq_, sys_rhs_);  // zero change on the dependent columns
+      // The change with the least norm instead: the basic solution depends on which column the
+      // pivoting left last, and that choice changes from update to update. Along the reference
+      // invariants (r_1² + r_2²/ω² = a² with the constant) VI would then walk and grow.
+      if (rank < nc_) remove_null_space_component(qr_sq_, rank);
+      h_ += h_prev_;
+      h_.array() *= scale_.array();
+    }
     accept_candidate(&out);
     if (!out.updated()) {
       restore();
       return out;
     }
+    out.sweeps = sweep + 1;
+    if (sweep == 0 && options_.sweeps == 0 && sweeps > 1 && sq && vi && !consistent_data(c_saved))
+      sweeps = 1;
+    // accept_candidate swapped the previous kernel into H_candidate_.
+    if (vi && options_.sweep_tolerance > 0.0 &&
+        (H_ - H_candidate_).norm() <= options_.sweep_tolerance * H_.norm())
+      break;
   }
   return out;
 }

@@ -25,7 +25,10 @@
 
 namespace scl::agent {
 
-enum class Algorithm { kValueIteration, kPolicyIteration };
+/// kModelBased: the certainty-equivalent learner (README "Learning"): QLearner keeps its
+/// kernel and schedule, the experiment layer sets each update's kernel from the identified
+/// model's LQT Riccati solution (accept_kernel); observe() collects no statistics.
+enum class Algorithm { kValueIteration, kPolicyIteration, kModelBased };
 
 /// How the kernel is estimated from data (README, "Learning under measurement noise").
 enum class Estimator {
@@ -53,6 +56,9 @@ enum class Instrument {
   kLagged2sls,
 };
 
+/// The most VI sweeps per update of LearnerOptions::sweeps = 0 (`auto`).
+constexpr int kAutoSweeps = 10000;
+
 struct LearnerOptions {
   Algorithm algorithm{Algorithm::kValueIteration};
   double sample_factor{2.0};   ///< epoch length = ceil(sample_factor · d(d+1)/2)
@@ -70,8 +76,18 @@ struct LearnerOptions {
   Instrument instrument{Instrument::kNone};
   /// All-data estimator: the statistics are multiplied by this per step (1: no forgetting).
   double forgetting{1.0};
-  /// All-data estimator with VI: value-iteration sweeps per update on the same statistics.
-  int sweeps{1};
+  /// All-data estimator with VI: value-iteration sweeps per update on the same statistics (at
+  /// most this many; see sweep_tolerance).
+  /// 0 (`auto`, the default): VI with least squares sweeps towards the fixed point of the
+  /// statistics, at most kAutoSweeps, stopping at sweep_tolerance; PI and the instrumental
+  /// variants one sweep. With least squares
+  /// (Instrument::kNone) the sweeps after the first are taken only when the data fit the Bellman
+  /// equation exactly (noise-free data; QLearner::consistent_data), so noisy data get one sweep
+  /// per update whatever this says.
+  int sweeps{0};
+  /// All-data estimator with VI: an update stops sweeping once a sweep changes the kernel by at
+  /// most this, ‖H_{j+1} − H_j‖_F ≤ tol · ‖H_{j+1}‖_F (0: always `sweeps` sweeps).
+  double sweep_tolerance{1e-12};
   /// All-data estimator: steps between updates after the first (which comes after one epoch
   /// length, sample_factor · (d(d+1)/2 + 1) steps); 0: one epoch length.
   int update_every{0};
@@ -87,6 +103,9 @@ enum class UpdateStatus {
   /// All-data estimator: H_uu not positive definite. The kernel of an LQ problem with R > 0
   /// has H_uu ≥ R, so the estimate is wrong, and its greedy policy would maximise the cost.
   kIndefiniteHuu,
+  /// Model-based learner: the identified model's discounted LQT Riccati equation has no
+  /// stabilising solution (or no model has been identified yet: kRankDeficient).
+  kNoRiccatiSolution,
 };
 const char* to_string(UpdateStatus s);
 
@@ -95,6 +114,7 @@ struct UpdateOutcome {
   double condition{0.0};  ///< estimate from the R factor (|r_11| / |r_kk|) over its rank
   Eigen::Index rank{0};   ///< numerical rank of the regressor (< d(d+1)/2: some entries kept)
   bool H_uu_positive_definite{true};
+  int sweeps{0};  ///< all-data estimator: sweeps taken by this update
   bool updated() const { return status == UpdateStatus::kAccepted; }
   bool attempted() const { return status != UpdateStatus::kCollecting; }
 };
@@ -133,7 +153,9 @@ class QLearner {
   /// The most updates `steps` observations can attempt (to size a record of them).
   std::int64_t max_updates(std::int64_t steps) const {
     const std::int64_t first = rows_;
-    if (options_.estimator == Estimator::kEpoch || options_.update_every <= 0 || steps < first)
+    const bool epoch = options_.estimator == Estimator::kEpoch &&
+                       options_.algorithm != Algorithm::kModelBased;
+    if (epoch || options_.update_every <= 0 || steps < first)
       return steps / first;
     return 1 + (steps - first) / options_.update_every;
   }
@@ -143,6 +165,14 @@ class QLearner {
   /// Sets the kernel (e.g. a transferred one) and derives K. Returns false if H_uu is singular
   /// (then K is zero).
   bool set_kernel(const Eigen::MatrixXd& H);
+  /// A kernel update from outside the learner (Algorithm::kModelBased): accepts H (d x d) if
+  /// finite with H_uu positive definite, as an estimated update is; otherwise keeps the kernel
+  /// and says why. Does not allocate.
+  UpdateOutcome accept_kernel(const Eigen::Ref<const Eigen::MatrixXd>& H);
+  /// Whether an update is due after this step's observe() (Algorithm::kModelBased: the all-data
+  /// schedule, the first after epoch_length() steps, then every update_every). Call once per
+  /// step. Does not allocate.
+  bool update_due();
 
  private:
   bool derive_gain();
@@ -202,7 +232,33 @@ class QLearner {
   /// 2SLS: L⁻¹ applied to sys_rhs_ (already scaled by D).
   void whiten_rhs();
 
-  // All-data estimator: A1 = Σ ψ [φ(Z); 1]ᵀ, A2 = Σ ψ φ_x(X')ᵀ, bc = Σ ψ c, psi_sq = Σ ψ∘ψ;
+  // Least squares on all data (Instrument::kNone) keeps the square root of its statistics:
+  // the upper triangular R_ (N x N, N = nc + nfx + 1) with RᵀR = Σ w wᵀ, w = [φ(Z); 1; φ_x(X'); c]
+  // (the triangle of a QR factorisation of the data matrix whose rows are the w's). Rows are
+  // buffered (rowbuf_, kFoldRows of them) and folded in by structured Householder reflections,
+  // 2N² flops per row. Its blocks stand where the instrumental variants use their statistics:
+  // R11 for A1, R12 for A2, r13 for bc (the equations of the instrumental variants multiplied by
+  // R11⁻ᵀ), so every rank and condition decision sees the data's condition, not its square.
+  bool sqrt_form() const { return Rf_.size() > 0; }
+  /// Folds the buffered rows into R_. Does not allocate.
+  void fold_rows();
+  static constexpr Eigen::Index kFoldRows = 32;
+  Eigen::MatrixXd Rf_, rowbuf_;
+  Eigen::MatrixXd sweep_M_;  ///< VI sweeps of full rank: h_{j+1} = h0 + γ c_j hc + γ M g_j
+  Eigen::VectorXd sweep_h0_, sweep_hc_, sweep_lower_;
+  /// Least squares with VI: whether the data fit the Bellman equation of the kernel the update
+  /// started from (kernel constant c_start; g_ its target features) to a relative residual of at
+  /// most kConsistentResidual. Only then are further sweeps taken: on noise-free data the
+  /// statistics determine the Bellman operator, and its fixed point is the optimum; under noise
+  /// sweeping to the fixed point of the noisy operator diverges (measured on the generated plants
+  /// with σ = 1e-3: median gain error 1.0 against 0.15 with one sweep per update).
+  bool consistent_data(double c_start);
+  static constexpr double kConsistentResidual = 1e-8;
+  int max_sweeps_{1};  ///< options_.sweeps with `auto` resolved
+  Eigen::VectorXd fold_u_;
+  Eigen::Index buffered_{0}, nsq_{0};
+
+  // The instrumental variants: A1 = Σ ψ [φ(Z); 1]ᵀ, A2 = Σ ψ φ_x(X')ᵀ, bc = Σ ψ c, psi_sq = Σ ψ∘ψ;
   // 2SLS also Spp = Σ ψψᵀ (nq_ instruments; nq_ = nc_ for the just-identified ones).
   Eigen::Index nfx_{0}, nq_{0};
   Eigen::MatrixXd Spp_, Wm_;

@@ -221,7 +221,8 @@ signal::ReferenceParams read_reference(const Field& f, Signals* sig) {
 void read_agent(const Field& f, StageSpec* s, Signals* sig, std::optional<Field>* initial_policy) {
   const MapField m(f, {"inputs", "algorithm", "discount", "sample_factor", "max_condition",
                        "learning", "initial_kernel", "constant_feature", "estimator",
-                       "instrument", "forgetting", "sweeps", "update_every", "initial_policy"});
+                       "instrument", "forgetting", "sweeps", "sweep_tolerance", "update_every",
+                       "initial_policy"});
   sig->agent_inputs = sig->inputs;
   if (auto in = m.get("inputs")) {
     sig->agent_inputs = read_names(*in);
@@ -233,8 +234,10 @@ void read_agent(const Field& f, StageSpec* s, Signals* sig, std::optional<Field>
   }
   s->task.agent_inputs = sig->agent_inputs;
   if (auto a = m.get("algorithm"))
-    s->learner.algorithm = read_choice(*a, {"vi", "pi"}) == 0 ? agent::Algorithm::kValueIteration
-                                                              : agent::Algorithm::kPolicyIteration;
+    s->learner.algorithm =
+        std::array{agent::Algorithm::kValueIteration, agent::Algorithm::kPolicyIteration,
+                   agent::Algorithm::kModelBased}[static_cast<std::size_t>(
+            read_choice(*a, {"vi", "pi", "model_based"}))];
   if (auto d = m.get("discount")) {
     s->task.discount = read_number(*d);
     if (!(s->task.discount > 0.0 && s->task.discount <= 1.0))
@@ -270,7 +273,17 @@ void read_agent(const Field& f, StageSpec* s, Signals* sig, std::optional<Field>
     if (!(s->learner.forgetting <= 1.0))
       v->fail("expected a factor in (0, 1], got " + format_number(s->learner.forgetting));
   }
-  if (auto v = m.get("sweeps")) s->learner.sweeps = static_cast<int>(read_integer(*v, 1, 1000));
+  if (auto v = m.get("sweeps")) {
+    if (v->node->kind == Node::Kind::kScalar && v->node->scalar == "auto")
+      s->learner.sweeps = 0;
+    else
+      s->learner.sweeps = static_cast<int>(read_integer(*v, 1, 100000));
+  }
+  if (auto v = m.get("sweep_tolerance")) {
+    s->learner.sweep_tolerance = read_number(*v);
+    if (!(s->learner.sweep_tolerance >= 0.0 && s->learner.sweep_tolerance < 1.0))
+      v->fail("expected a number in [0, 1), got " + v->node->scalar);
+  }
   if (auto v = m.get("update_every"))
     s->learner.update_every = static_cast<int>(read_integer(*v, 0, 1000000000));
   *initial_policy = m.get("initial_policy");

@@ -195,7 +195,9 @@ void write_stage(Block b, const experiment::StageSpec& s) {
 
   b.nested("agent")
       .add("inputs", flow(s.task.agent_inputs))
-      .add("algorithm", s.learner.algorithm == agent::Algorithm::kValueIteration ? "vi" : "pi")
+      .add("algorithm", s.learner.algorithm == agent::Algorithm::kValueIteration    ? "vi"
+                        : s.learner.algorithm == agent::Algorithm::kPolicyIteration ? "pi"
+                                                                                    : "model_based")
       .add("discount", num(s.task.discount))
       .add("sample_factor", num(s.learner.sample_factor))
       .add("max_condition", num(s.learner.max_condition))
@@ -205,7 +207,8 @@ void write_stage(Block b, const experiment::StageSpec& s) {
                           : s.learner.instrument == agent::Instrument::kLagged2sls ? "lagged_2sls"
                                                                                    : "none")
       .add("forgetting", num(s.learner.forgetting))
-      .add("sweeps", std::to_string(s.learner.sweeps))
+      .add("sweeps", s.learner.sweeps == 0 ? std::string("auto") : std::to_string(s.learner.sweeps))
+      .add("sweep_tolerance", num(s.learner.sweep_tolerance))
       .add("update_every", std::to_string(s.learner.update_every))
       .add("learning", yes_no(s.learner.learning))
       .add("initial_kernel", kernel(s.initial_kernel))

@@ -48,6 +48,9 @@ class Environment {
   const signal::Saturation& saturation() const { return saturation_; }
   const Eigen::VectorXd& noise_mean() const { return noise_mean_; }
   const Eigen::VectorXd& noise_std() const { return noise_std_; }
+  /// Per plant state, the range its initial value is drawn from uniformly (equal: fixed).
+  const Eigen::VectorXd& initial_lower() const { return initial_lower_; }
+  const Eigen::VectorXd& initial_upper() const { return initial_upper_; }
 
  private:
   plant::Plant plant_;

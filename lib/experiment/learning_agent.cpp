@@ -2,12 +2,15 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <cmath>
 #include <limits>
 #include <optional>
 #include <stdexcept>
 
 #include "common/rng.hpp"
 #include "curriculum/kernel_transfer.hpp"
+#include "linalg/eig.hpp"
 #include "plant/quadrotor.hpp"
 
 #include "common/overloaded.hpp"
@@ -15,6 +18,7 @@
 namespace scl::experiment {
 
 namespace {
+Eigen::MatrixXd initial_second_moment(const Environment& env, const signal::ReferenceParams& ref);
 
 // The previous kernel with its force/torque inputs replaced by rotor speeds (README: H_Ω =
 // diag(I, ξ)ᵀ H diag(I, ξ), so K_Ω = ξ⁻¹ K).
@@ -243,6 +247,9 @@ LearningAgent::LearningAgent(const StageSpec& spec, const Environment& env, cons
       Q1y_(task_.n + task_.p),
       Ru_a_(task_.m_a()) {
   if (!optimum_.ok()) note_ += "no optimum for the true model: " + optimum_.dare.message + "; ";
+  model_based_ = spec.learner.algorithm == agent::Algorithm::kModelBased;
+  task_est_ = task_;
+  Sigma0_ = initial_second_moment(env, spec.reference);
   u_free_ = Eigen::VectorXd::Zero(task_.m);
   K_applied_ = K_full_;
   if (previous == nullptr || spec.transfer.hold == HoldSpec::kNone || !transferred_) return;
@@ -311,8 +318,120 @@ double LearningAgent::cost(const Eigen::Ref<const Eigen::VectorXd>& y,
   return y.dot(Q1y_) + u_a_.dot(Ru_a_);
 }
 
+agent::UpdateOutcome LearningAgent::model_update() {
+  agent::UpdateOutcome out;
+  if (model_source_ == nullptr || !model_source_->valid) {
+    out.status = agent::UpdateStatus::kRankDeficient;  // no identified model yet
+    return out;
+  }
+  const sysid::UncertainModel& m = *model_source_;
+  const Eigen::Index n = task_.n, p = task_.p;
+  if (!m.A.allFinite() || !m.B.allFinite() || !m.F.allFinite()) {
+    out.status = agent::UpdateStatus::kNonFinite;
+    return out;
+  }
+  task_est_.T.topLeftCorner(n, n) = m.A;
+  if (p > 0) task_est_.T.bottomRightCorner(p, p) = m.F;
+  task_est_.B1.topRows(n) = m.B;
+  if (model_solve_) model_solve_(true);
+  const agent::Optimum ce = agent::lqt_optimum(task_est_, supervisor_K_);
+  if (model_solve_) model_solve_(false);
+  if (!ce.ok() || ce.H.rows() != task_.d()) {
+    out.status = agent::UpdateStatus::kNoRiccatiSolution;
+    return out;
+  }
+  return learner_.accept_kernel(ce.H);
+}
+
+double LearningAgent::suboptimality(const Eigen::MatrixXd& K) const {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  if (!optimum_.ok() || K.rows() != task_.m_a() || K.cols() != task_.n + task_.p)
+    return std::numeric_limits<double>::quiet_NaN();
+  const Eigen::MatrixXd K_full = agent::full_gain(task_, K, supervisor_K_);
+  if (!K_full.allFinite()) return kInf;
+  // The closed loop of the augmented state and its stage cost XᵀMX, M = Q1 + KᵀRK.
+  const Eigen::MatrixXd A_cl = task_.T - task_.B1 * K_full;
+  const Eigen::MatrixXd M = task_.Q1 + K.transpose() * task_.R * K;
+  if (!(std::sqrt(task_.gamma) * linalg::spectral_radius(A_cl) < 1.0)) return kInf;
+  // P = Σ_k γᵏ (A_clᵀ)ᵏ M A_clᵏ by doubling: P ← P + g Aᵀ P A, A ← A², g ← g², from P = M.
+  Eigen::MatrixXd P = M, A = A_cl;
+  double g = task_.gamma;
+  for (int it = 0; it < 100; ++it) {
+    const Eigen::MatrixXd dP = g * (A.transpose() * P * A);
+    P += dP;
+    A = A * A;
+    g *= g;
+    if (!P.allFinite()) return kInf;
+    if (dP.norm() <= 1e-15 * P.norm()) break;
+  }
+  P = 0.5 * (P + P.transpose());
+  const double J = (P * Sigma0_).trace();
+  const double J_star = (optimum_.dare.X * Sigma0_).trace();
+  if (!(J_star > 0.0)) return std::numeric_limits<double>::quiet_NaN();
+  // J ≥ J* up to rounding; a negative difference of rounding size is reported as 0.
+  return std::max(0.0, (J - J_star) / J_star);
+}
+
+namespace {
+// E[X0 X0ᵀ] of X0 = [x0; r0]: x0_i uniform in [lo_i, hi_i], independent; each sinusoid's state
+// [a sin φ, aω cos φ] with φ uniform in [φ_lo, φ_hi] (fixed when equal), independent.
+Eigen::MatrixXd initial_second_moment(const Environment& env, const signal::ReferenceParams& ref) {
+  const Eigen::VectorXd& lo = env.initial_lower();
+  const Eigen::VectorXd& hi = env.initial_upper();
+  const Eigen::Index n = lo.size();
+  const Eigen::Index p = env.reference().p();
+  Eigen::VectorXd mean = Eigen::VectorXd::Zero(n + p);
+  Eigen::MatrixXd S = Eigen::MatrixXd::Zero(n + p, n + p);
+  mean.head(n) = 0.5 * (lo + hi);
+  for (Eigen::Index i = 0; i < n; ++i) S(i, i) = (hi(i) - lo(i)) * (hi(i) - lo(i)) / 12.0;
+  Eigen::Index k = n;
+  for (const signal::Sinusoid& s : ref.sinusoids) {
+    const double a = s.amplitude, b = s.amplitude * s.omega;
+    const double L = s.phase_hi - s.phase_lo;
+    double Es, Ec, Ess, Ecc, Esc;
+    if (L > 0.0) {
+      const double l = s.phase_lo, h = s.phase_hi;
+      Es = (std::cos(l) - std::cos(h)) / L;
+      Ec = (std::sin(h) - std::sin(l)) / L;
+      Ess = 0.5 - (std::sin(2 * h) - std::sin(2 * l)) / (4 * L);
+      Ecc = 0.5 + (std::sin(2 * h) - std::sin(2 * l)) / (4 * L);
+      Esc = (std::cos(2 * l) - std::cos(2 * h)) / (4 * L);
+    } else {
+      Es = std::sin(s.phase_lo);
+      Ec = std::cos(s.phase_lo);
+      Ess = Es * Es;
+      Ecc = Ec * Ec;
+      Esc = Es * Ec;
+    }
+    if (k + 2 > n + p) break;  // sizes disagree: not reached (the reference builds p)
+    mean(k) = a * Es;
+    mean(k + 1) = b * Ec;
+    // Covariance of this oscillator's two states (its own moments minus the mean's product).
+    S(k, k) = a * a * Ess - mean(k) * mean(k);
+    S(k + 1, k + 1) = b * b * Ecc - mean(k + 1) * mean(k + 1);
+    S(k, k + 1) = S(k + 1, k) = a * b * Esc - mean(k) * mean(k + 1);
+    k += 2;
+  }
+  Eigen::MatrixXd moment = S + mean * mean.transpose();
+  if (!(moment.trace() > 0.0)) moment.setIdentity();
+  return moment;
+}
+}  // namespace
+
 agent::UpdateOutcome LearningAgent::observe(const Eigen::Ref<const Eigen::VectorXd>& y, double cost,
                                             const Eigen::Ref<const Eigen::VectorXd>& y_next) {
+  if (model_based_) {
+    if (!learning_ || !learner_.update_due()) return {};
+    const agent::UpdateOutcome outcome = model_update();
+    if (outcome.updated()) {
+      agent::full_gain(task_, learner_.K(), supervisor_K_, K_full_);
+      if (!held_rows_.empty()) {
+        holding_ = true;
+        update_applied_gain();
+      }
+    }
+    return outcome;
+  }
   const agent::UpdateOutcome outcome = learner_.observe(y, u_a_, cost, y_next);
   if (outcome.updated()) {
     agent::full_gain(task_, learner_.K(), supervisor_K_, K_full_);

@@ -5,6 +5,7 @@
 // feeds the transition to the learner.
 #include <Eigen/Dense>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -15,6 +16,7 @@
 #include "experiment/environment.hpp"
 #include "experiment/spec.hpp"
 #include "signal/excitation.hpp"
+#include "sysid/uncertain_model.hpp"
 
 namespace scl::experiment {
 
@@ -75,6 +77,26 @@ class LearningAgent {
   /// observe(). Does not allocate.
   double cost(const Eigen::Ref<const Eigen::VectorXd>& y,
               const Eigen::Ref<const Eigen::VectorXd>& u);
+  /// agent.algorithm: model_based — the identified model each update solves the LQT Riccati
+  /// equation of (the stage's identifier, the filter's when SHERPA is on; it must outlive the
+  /// agent). `solve` (may be empty) brackets that solve, the one allocating part
+  /// (RunOptions::model_solve). Call before the first observe().
+  void set_model_source(const sysid::UncertainModel* model, std::function<void(bool)> solve = {}) {
+    model_source_ = model;
+    model_solve_ = std::move(solve);
+  }
+  bool model_based() const { return model_based_; }
+  /// The relative cost suboptimality (J(K) − J*)/J* of agent gain K (m_a x (n+p)) on the true
+  /// plant with the supervisor's rows: J(K) = tr(P_K Σ0), P_K the discounted cost matrix of the
+  /// closed loop (P = Q1 + KᵀRK + γ A_Kᵀ P A_K), J* = tr(P* Σ0) with P* the optimum's Riccati
+  /// solution, Σ0 = initial_moment(). ∞ if the discounted cost is unbounded, √γ ρ(A_K) ≥ 1 (K*
+  /// itself need only satisfy √γ ρ < 1); NaN without an optimum. Allocates.
+  double suboptimality(const Eigen::MatrixXd& K) const;
+  /// Σ0 = E[X0 X0ᵀ] of the stage's initial augmented state X0 = [x0; r0] (x0 uniform per state
+  /// in its initial_state range, r0 from the sinusoids' amplitudes and phase ranges); the
+  /// identity when X0 is always 0.
+  const Eigen::MatrixXd& initial_moment() const { return Sigma0_; }
+
   /// The learner's transition (y, u_a, c, y_next); an accepted update also updates full_gain().
   /// Does not allocate.
   agent::UpdateOutcome observe(const Eigen::Ref<const Eigen::VectorXd>& y, double cost,
@@ -135,7 +157,14 @@ class LearningAgent {
   Eigen::MatrixXd K_applied_;
   Eigen::VectorXd u_free_;
   void update_applied_gain();
+  /// The model-based update: the certainty-equivalent kernel of the identified model.
+  agent::UpdateOutcome model_update();
   Eigen::VectorXd e_, Ky_, u_a_, Q1y_, Ru_a_;
+  bool model_based_{false};
+  const sysid::UncertainModel* model_source_{nullptr};
+  std::function<void(bool)> model_solve_;
+  agent::LqtTask task_est_;  ///< the task with the identified model's T and B1
+  Eigen::MatrixXd Sigma0_;
 };
 
 }  // namespace scl::experiment

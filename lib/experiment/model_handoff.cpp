@@ -24,7 +24,9 @@ ModelHandoff::ModelHandoff(const StageSpec& spec, const agent::LqtTask& task,
       model_solve_(std::move(model_solve)) {
   no_excitation_ = Eigen::VectorXd::Zero(task.m);
   const auto* sherpa = std::get_if<SherpaSpec>(&spec.safety);
-  if (sherpa == nullptr && !spec.sysid.enabled) return;
+  if (sherpa == nullptr && !spec.sysid.enabled &&
+      spec.learner.algorithm != agent::Algorithm::kModelBased)
+    return;
   identifier_ = sysid::make_identifier(spec.sysid.options, task.n, task.m, task.p, task.m);
   if (sherpa != nullptr) {
     model_backup_ = sherpa->model_backup;

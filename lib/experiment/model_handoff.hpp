@@ -28,7 +28,8 @@ class ModelHandoff {
     bool new_model{false};  ///< a new solve, handed to the filter at this step
   };
 
-  /// Identifies when the stage has a safety filter or `sysid.enabled`; else enabled() is false
+  /// Identifies when the stage has a safety filter, `sysid.enabled` or the model-based learner;
+  /// else enabled() is false
   /// and observe() must not be called. `model_solve` (may be empty) brackets the gain's DARE,
   /// the one allocating part (RunOptions::model_solve).
   ModelHandoff(const StageSpec& spec, const agent::LqtTask& task,
@@ -62,6 +63,9 @@ class ModelHandoff {
   const sysid::UncertainModel& model() const {
     return have_prior_ ? combined_ : identifier_->model();
   }
+  /// The identifier's own estimate from this stage's data (no prior), valid once it has solved:
+  /// what the model-based learner (agent.algorithm: model_based) solves the Riccati equation of.
+  const sysid::UncertainModel& estimate() const { return identifier_->model(); }
   /// Solves with an A or B entry disjoint from the prior.
   std::int64_t prior_conflicts() const { return prior_conflicts_; }
   /// The interval model last handed to the filter.

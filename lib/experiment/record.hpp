@@ -26,7 +26,13 @@ struct KernelUpdate {
 
 struct StageMetrics {
   bool stabilising{false};
+  /// ‖K − K*‖_F/‖K*‖_F of the final agent gain; NaN for a stage that does not learn.
   double gain_error{0.0};
+  /// (J(K) − J*)/J* of the final gain on the true plant: the discounted LQT cost from the
+  /// stage's initial augmented state, J(K) = tr(P_K Σ0) with Σ0 = E[X0 X0ᵀ]
+  /// (LearningAgent::suboptimality); ∞ for a gain whose discounted cost is unbounded
+  /// (√γ ρ(A_K) ≥ 1), NaN for a stage that does not learn or has no optimum.
+  double cost_suboptimality{0.0};
   std::int64_t fss_entries{0};
   std::int64_t interventions{0};
   std::int64_t fss_entries_unfiltered{0};  ///< FSS steps while no safety filter was active
@@ -53,6 +59,7 @@ struct StageMetrics {
   std::int64_t rejected_non_finite{0};
   std::int64_t rejected_singular_huu{0};
   std::int64_t rejected_indefinite_huu{0};
+  std::int64_t rejected_no_riccati{0};  ///< model-based learner: no Riccati solution
   /// Steps per safety-filter mode (safety::Mode) while the filter was active; their sum is the
   /// filter-active steps, approve + suggest the certified ones.
   std::int64_t filter_approve{0};

@@ -216,6 +216,7 @@ void Recorder::update(double t, const agent::UpdateOutcome& o, const LearningAge
       case agent::UpdateStatus::kNonFinite: ++m.rejected_non_finite; break;
       case agent::UpdateStatus::kSingularHuu: ++m.rejected_singular_huu; break;
       case agent::UpdateStatus::kIndefiniteHuu: ++m.rejected_indefinite_huu; break;
+      case agent::UpdateStatus::kNoRiccatiSolution: ++m.rejected_no_riccati; break;
     }
     if (log_)
       log_->debug("stage {} t={:.2f}: epoch rejected: {} (condition {:.3g}); kernel kept",
@@ -249,7 +250,10 @@ StageRecord Recorder::finish(std::int64_t steps, const LearningAgent& agent,
   if (handoff.enabled()) mt.prior_conflicts = handoff.prior_conflicts();
   mt.closed_loop_radius = agent::closed_loop_radius(agent.task(), agent.full_gain());
   mt.stabilising = mt.closed_loop_radius < 1.0;
-  mt.gain_error = agent.optimum().ok() ? gain_error(agent.learner().K(), agent.optimum().K) : kNaN;
+  // A stage that learns nothing (agent.learning: false) has no learned gain to judge.
+  const bool judged = agent.learning() && agent.optimum().ok();
+  mt.gain_error = judged ? gain_error(agent.learner().K(), agent.optimum().K) : kNaN;
+  mt.cost_suboptimality = judged ? agent.suboptimality(agent.learner().K()) : kNaN;
   const auto rows = static_cast<Eigen::Index>(tracking_rows_.size());
   if (rows > 0 && rmse_steps_ > 0) {
     mt.tracking_rmse_per_signal = (sq_err_ / static_cast<double>(rmse_steps_)).cwiseSqrt();

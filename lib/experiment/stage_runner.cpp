@@ -43,6 +43,9 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
                                     prev.input_names, env.model().state_names,
                                     env.model().input_names, env.reference().F()));
   }
+  // The model-based learner solves the Riccati equation of the same identification the filter
+  // gets: one identifier per stage.
+  if (agent.model_based()) agent.set_model_source(&handoff.estimate(), ctx.model_solve);
   Recorder rec(spec, ctx.seed, ctx.stage_index, env, agent, safety, handoff, ctx.log);
 
   const Eigen::Index nx = agent.task().n + agent.task().p;

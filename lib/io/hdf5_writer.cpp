@@ -215,13 +215,14 @@ constexpr const char* status_name(agent::UpdateStatus s) {
     case agent::UpdateStatus::kNonFinite: return "non_finite";
     case agent::UpdateStatus::kSingularHuu: return "singular_H_uu";
     case agent::UpdateStatus::kIndefiniteHuu: return "indefinite_H_uu";
+    case agent::UpdateStatus::kNoRiccatiSolution: return "no_riccati_solution";
   }
   return "unknown";
 }
 
 std::vector<std::string> status_legend() {
   std::vector<std::string> legend;
-  for (int i = 0; i <= static_cast<int>(agent::UpdateStatus::kIndefiniteHuu); ++i)
+  for (int i = 0; i <= static_cast<int>(agent::UpdateStatus::kNoRiccatiSolution); ++i)
     legend.emplace_back(status_name(static_cast<agent::UpdateStatus>(i)));
   return legend;
 }
@@ -397,6 +398,7 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
   const experiment::StageMetrics& m = s.metrics;
   w.attr(g, "stabilising", m.stabilising);
   w.attr(g, "gain_error", m.gain_error);
+  w.attr(g, "cost_suboptimality", m.cost_suboptimality);
   w.attr(g, "fss_entries", m.fss_entries);
   w.attr(g, "interventions", m.interventions);
   w.attr(g, "fss_entries_unfiltered", m.fss_entries_unfiltered);
@@ -416,6 +418,7 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
   w.attr(g, "rejected_non_finite", m.rejected_non_finite);
   w.attr(g, "rejected_singular_H_uu", m.rejected_singular_huu);
   w.attr(g, "rejected_indefinite_H_uu", m.rejected_indefinite_huu);
+  w.attr(g, "rejected_no_riccati", m.rejected_no_riccati);
   w.attr(g, "filter_approve", m.filter_approve);
   w.attr(g, "filter_suggest", m.filter_suggest);
   w.attr(g, "filter_backup", m.filter_backup);

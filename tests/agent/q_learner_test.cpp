@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "common/rng.hpp"
+#include "linalg/dare.hpp"
 
 using namespace scl;
 using namespace scl::agent;
@@ -256,6 +257,7 @@ TEST_CASE("all-data estimator, noise-free: each update is the exact VI step / po
       opt.algorithm = alg;
       opt.instrument = ins;
       opt.sample_factor = 3;
+      opt.sweeps = 1;  // one VI step per update (`auto` sweeps to the fixed point: below)
       QLearner learner(opt, nx, m, gamma, H0);
       const Eigen::MatrixXd K0 = learner.K();
       const UpdateOutcome out =
@@ -339,4 +341,43 @@ TEST_CASE("all-data estimator: a reset trajectory and non-finite samples are lef
   CHECK(learner.samples() == 1);
   learner.observe(random_matrix(rng, nx, 1), random_matrix(rng, m, 1), 1.0, X);  // a reset
   CHECK(learner.samples() == 1);
+}
+
+TEST_CASE("all-data least squares, noise-free, sweeps auto: one update reaches the optimum",
+          "[agent]") {
+  // On noise-free data the statistics determine the Bellman operator, so VI iterated on them
+  // (sweeps: auto) converges in one update to H* of the data's model, the discounted DARE's;
+  // under measurement noise the same learner takes one sweep per update (the residual gate).
+  Rng rng(41);
+  const Eigen::Index nx = 4, m = 2;
+  const double gamma = 0.9;
+  const Eigen::MatrixXd T = random_matrix(rng, nx, nx, 0.4);
+  const Eigen::MatrixXd B = random_matrix(rng, nx, m);
+  const Eigen::MatrixXd Q1 = random_spd(rng, nx);
+  const Eigen::MatrixXd R = random_spd(rng, m);
+  const Eigen::MatrixXd H0 = small_gain_kernel(rng, nx, m);
+  const double sg = std::sqrt(gamma);
+  const linalg::DareResult dare = linalg::solve_dare(sg * T, sg * B, Q1, R);
+  REQUIRE(dare.ok());
+  const Eigen::MatrixXd& P = dare.X;
+  Eigen::MatrixXd H_star(nx + m, nx + m);
+  H_star.topLeftCorner(nx, nx) = Q1 + gamma * T.transpose() * P * T;
+  H_star.topRightCorner(nx, m) = gamma * T.transpose() * P * B;
+  H_star.bottomLeftCorner(m, nx) = H_star.topRightCorner(nx, m).transpose();
+  H_star.bottomRightCorner(m, m) = R + gamma * B.transpose() * P * B;
+  for (const double noise : {0.0, 0.05}) {
+    LearnerOptions opt;
+    opt.sample_factor = 3;
+    QLearner learner(opt, nx, m, gamma, H0);
+    const UpdateOutcome out = feed_trajectory(learner, rng, T, B, Q1, R, noise, learner.epoch_length());
+    INFO("noise " << noise << ": " << to_string(out.status) << ", " << out.sweeps << " sweeps");
+    REQUIRE(out.updated());
+    if (noise == 0.0) {
+      CHECK(out.sweeps > 1);
+      CHECK(out.sweeps < kAutoSweeps);  // stopped at the tolerance
+      CHECK((learner.H() - H_star).norm() / H_star.norm() < 1e-9);
+    } else {
+      CHECK(out.sweeps == 1);
+    }
+  }
 }

@@ -8,18 +8,23 @@
 
 namespace scl_test {
 
-// The generator: n in 3..6 states, m in 1..min(3, n) inputs, A with normal entries shifted so
-// that its rightmost eigenvalue has real part uniform in [0.1, 1] /s (unstable), B normal.
-// A plant whose controllability matrix is numerically rank deficient is drawn again; nothing
-// else is filtered.
+// The generator: n in n_min..n_max states (default 3..6), m in 1..min(3, n) inputs, A with
+// normal entries shifted so that its rightmost eigenvalue has real part uniform in
+// [rightmost_min, rightmost_max] /s (default [0.1, 1]: unstable), B normal. A plant whose
+// controllability matrix is numerically rank deficient is drawn again; nothing else is filtered.
 struct Generated {
   Eigen::MatrixXd A, B;
   double rightmost{0.0};
 };
 
-inline Generated generate(scl::Rng& rng) {
+struct GeneratorRange {
+  int n_min{3}, n_max{6};
+  double rightmost_min{0.1}, rightmost_max{1.0};
+};
+
+inline Generated generate(scl::Rng& rng, const GeneratorRange& range = {}) {
   for (;;) {
-    const int n = 3 + static_cast<int>(rng.uniform(0.0, 4.0));
+    const int n = range.n_min + static_cast<int>(rng.uniform(0.0, range.n_max - range.n_min + 1.0));
     const int m = std::min(n, 1 + static_cast<int>(rng.uniform(0.0, 3.0)));
     Generated g{Eigen::MatrixXd(n, n), Eigen::MatrixXd(n, m)};
     for (int i = 0; i < n; ++i)
@@ -27,7 +32,7 @@ inline Generated generate(scl::Rng& rng) {
     for (int i = 0; i < n; ++i)
       for (int j = 0; j < m; ++j) g.B(i, j) = rng.normal();
     const double re = g.A.eigenvalues().real().maxCoeff();
-    g.rightmost = rng.uniform(0.1, 1.0);
+    g.rightmost = rng.uniform(range.rightmost_min, range.rightmost_max);
     g.A -= (re - g.rightmost) * Eigen::MatrixXd::Identity(n, n);
     Eigen::MatrixXd C(n, n * m);
     Eigen::MatrixXd AkB = g.B;
