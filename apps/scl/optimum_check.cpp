@@ -36,7 +36,7 @@ std::vector<std::string> unstabilising_optimum_warnings(const experiment::RunSpe
         "rho(A - B K*) = {:.6g} >= 1. The discount gamma = {} is per step: at dt = {} s its "
         "horizon dt/(1 - gamma) is {:.3g} s, over which the unstable mode costs little; learning "
         "converges to this K*, under which the state does not decay. Raise agent.discount "
-        "towards 1 or lower task.input_weight (README \"Discount and stability\").",
+        "towards 1 or lower task.input_weight (docs/method.md, \"Discount and stability\").",
         i, st.name, rho, gamma, st.dt, st.dt / (1.0 - gamma)));
   }
   return out;
@@ -73,7 +73,7 @@ std::vector<std::string> unsafe_start_warnings(const experiment::RunSpec& spec) 
           "warning: stage {} ({}): policy iteration starts from K0 = 0 (H0 = {}), under which "
           "sqrt(gamma) rho(A - B K0) = {:.6g} >= 1: the discounted cost of the first policy is "
           "infinite and its evaluation meaningless; give a stabilising start, agent.initial_policy "
-          "(a gain or a prior model; README \"Your own plant\")",
+          "(a gain or a prior model; docs/own-plant.md)",
           i, st.name, st.initial_kernel == experiment::NewEntries::kIdentity ? "I" : "0", sqrt_gamma * rho));
     }
   }

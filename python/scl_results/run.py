@@ -1,4 +1,4 @@
-"""Reading an scl result file (README "HDF5 layout", SPEC section 9): numpy arrays on `Stage`,
+"""Reading an scl result file (docs/results.md, "HDF5 layout"): numpy arrays on `Stage`,
 and pandas DataFrames with named columns (`Stage.states`, `.inputs`, `.references`, `.kernel`,
 `Run.metrics`). pandas is imported only by the DataFrame accessors."""
 
@@ -20,7 +20,7 @@ UPDATE_STATUS = {
     6: "indefinite_H_uu",
 }
 
-# Safety-filter modes (SPEC section 6; README, HDF5 layout: safety/mode).
+# Safety-filter modes (docs/results.md, HDF5 layout: safety/mode).
 SAFETY_MODES = {-1: "inactive", 0: "approve", 1: "suggest", 2: "backup", 3: "last resort"}
 
 

@@ -9,7 +9,7 @@ import os
 import sys
 
 os.environ.setdefault("MPLBACKEND", "Agg")
-# The result reader is the shared package python/scl_results (README "Reading results in Python").
+# The result reader is the shared package python/scl_results (docs/results.md, "Reading results in Python").
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.realpath(__file__)), "..", "..", "python"))
 
 import matplotlib  # noqa: E402

@@ -426,7 +426,7 @@ def plot_safety(run, stage, bounds, path):
     axb.set_title("time share", fontsize=10)
     if np.all(m == -1):
         note_box(ax, "safety filter inactive\n(mode −1 at every step)")
-    ax.set_title("mode per step (codes ≥ 0 named in SPEC §6 order; the layout defines only −1)",
+    ax.set_title("mode per step (−1 inactive, 0 approve, 1 suggest, 2 backup, 3 last resort)",
                  fontsize=9)
     return save(fig, path)
 

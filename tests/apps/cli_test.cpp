@@ -65,7 +65,7 @@ std::string strip_wall(const std::string& csv) {
 const std::string kSource = SCL_SOURCE_DIR;
 
 // The HiMAT example is noise free: policy iteration on all data reaches K* to the accuracy of
-// the least-squares solves (measured in the README's "Your own plant").
+// the least-squares solves (measured in docs/own-plant.md).
 constexpr double kHimatGainTolerance = 1e-6;
 
 /// 100·x with one decimal, as scl stats prints shares.

@@ -12,16 +12,16 @@ using namespace scl::experiment;
 
 namespace {
 
-std::string readme() {
-  std::ifstream in(std::string(SCL_SOURCE_DIR) + "/README.md");
+std::string results_page() {
+  std::ifstream in(std::string(SCL_SOURCE_DIR) + "/docs/results.md");
   std::stringstream ss;
   ss << in.rdbuf();
   return ss.str();
 }
 
-// The README's HDF5 layout section.
+// The HDF5 layout section of docs/results.md.
 std::string layout_section() {
-  const std::string text = readme();
+  const std::string text = results_page();
   const auto begin = text.find("## HDF5 layout");
   const auto end = text.find("\n## ", begin + 1);
   REQUIRE(begin != std::string::npos);
@@ -54,7 +54,7 @@ struct Parts {
 
 }  // namespace
 
-TEST_CASE("recorder: a stage's record has the README's HDF5 layout", "[experiment]") {
+TEST_CASE("recorder: a stage's record has the documented HDF5 layout", "[experiment]") {
   const StageSpec spec = safe_stage();
   const StageRecord rec = run_stage(spec, StageContext{});
   const std::string layout = layout_section();

@@ -1,4 +1,4 @@
-"""The self-describing attributes of scl's result files (README "HDF5 layout"), checked on files
+"""The self-describing attributes of scl's result files (docs/results.md, "HDF5 layout"), checked on files
 the built scl writes: column names and units on the time series, rows/columns on the kernel,
 kernel/status's legend, the cost's definition."""
 
