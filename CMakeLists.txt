@@ -30,6 +30,13 @@ endif()
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 
+include(GNUInstallDirs)
+# Where `cmake --install` puts the Python package scl_results. The default is on the path of
+# Debian's /usr/bin/python3 for the prefix /usr (the .deb's); for another prefix set it to a
+# directory on that Python's path, or point PYTHONPATH at <prefix>/<this directory>.
+set(SCL_INSTALL_PYTHONDIR "lib/python3/dist-packages" CACHE STRING
+    "install directory of the Python package scl_results, relative to the prefix")
+
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(yaml-cpp REQUIRED)
 find_package(CLI11 REQUIRED)
@@ -42,6 +49,40 @@ configure_file(lib/common/version.hpp.in ${CMAKE_BINARY_DIR}/generated/scl/versi
 
 add_subdirectory(lib)
 add_subdirectory(apps)
+
+# Installed layout (GNUInstallDirs): bin/scl; share/scl/configs/ (every config, also built into
+# the binary); share/scl/notebooks/explore.ipynb; the Python reader under SCL_INSTALL_PYTHONDIR;
+# README and docs/ under share/doc/scl/.
+install(DIRECTORY configs/ DESTINATION ${CMAKE_INSTALL_DATADIR}/scl/configs
+        FILES_MATCHING PATTERN "*.yaml")
+install(DIRECTORY python/scl_results DESTINATION ${SCL_INSTALL_PYTHONDIR}
+        FILES_MATCHING PATTERN "*.py")
+install(FILES docs/notebooks/explore.ipynb DESTINATION ${CMAKE_INSTALL_DATADIR}/scl/notebooks)
+install(FILES README.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
+install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs
+        FILES_MATCHING PATTERN "*.md" PATTERN "*.png" PATTERN "notebooks" EXCLUDE)
+
+# `cpack -G DEB` in the build directory: a Debian package for /usr. The shared-library
+# dependencies of bin/scl are found by dpkg-shlibdeps (libyaml-cpp0.7, libhdf5-103-1,
+# libspdlog1.10, libfmt9, libc6, libstdc++6, libgcc-s1 on Debian 12); the Python reader needs
+# numpy and h5py; pandas, matplotlib and Jupyter are for its DataFrames and the notebook.
+# cpack (and `make install`) install what is built and do not build `all` first, so that a
+# package needs the scl target only (scripts/package-test builds it), not the test suite.
+set(CMAKE_SKIP_INSTALL_ALL_DEPENDENCY ON)
+set(CPACK_PACKAGE_NAME scl)
+set(CPACK_PACKAGE_VERSION ${PROJECT_VERSION})
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY
+    "safe curriculum learning of tracking controllers for unknown linear systems")
+set(CPACK_PACKAGE_CONTACT "scl developers <scl@localhost>")
+set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+set(CPACK_STRIP_FILES ON)
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+set(CPACK_DEBIAN_PACKAGE_SECTION science)
+set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
+set(CPACK_DEBIAN_PACKAGE_DEPENDS "python3, python3-numpy, python3-h5py")
+set(CPACK_DEBIAN_PACKAGE_RECOMMENDS
+    "python3-pandas, python3-matplotlib, jupyter-nbconvert, python3-ipykernel")
+include(CPack)
 
 if(SCL_BUILD_TESTS)
   enable_testing()

@@ -27,3 +27,4 @@ add_executable(scl main.cpp common.cpp cmd_run.cpp cmd_validate.cpp cmd_optimum.
 target_include_directories(scl PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(scl PRIVATE scl::experiment scl::config scl::io CLI11::CLI11 spdlog::spdlog
   fmt::fmt Threads::Threads)
+install(TARGETS scl RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -64,6 +64,7 @@ void add_bench_command(CLI::App& app, Globals& globals) {
   auto seeds = std::make_shared<int>(5);
   auto sets = std::make_shared<std::vector<std::string>>();
   CLI::App* cmd = app.add_subcommand("bench", "benchmark: simulated seconds per wall second, one thread");
+  cmd->footer("Example: scl bench --repeats 3 --seeds 2");
   cmd->add_option("--repeats", *repeats, "timed repetitions per case (median reported)")->check(CLI::Range(1, 1000));
   cmd->add_option("--seeds", *seeds, "seeds per case, run back to back (1..N)")->check(CLI::Range(1, 1000));
   cmd->add_option("--set", *sets,

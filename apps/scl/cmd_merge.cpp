@@ -39,6 +39,7 @@ void add_merge_command(CLI::App& app, Globals& globals) {
   auto inputs = std::make_shared<std::vector<std::string>>();
   auto out = std::make_shared<std::string>();
   CLI::App* cmd = app.add_subcommand("merge", "combine sweep shard outputs into one summary.csv and summary.h5");
+  cmd->footer("Example: scl merge sweep/s0 sweep/s1 --out sweep/all (shards of scl sweep --shard i/n)");
   cmd->add_option("inputs", *inputs, "shard directories (or summary.csv files)")->required();
   cmd->add_option("--out", *out, "output directory")->required();
   cmd->callback([inputs, out, &globals]() {

@@ -40,6 +40,7 @@ void add_optimum_command(CLI::App& app, Globals& globals) {
   auto config = std::make_shared<std::string>();
   auto sets = std::make_shared<std::vector<std::string>>();
   CLI::App* cmd = app.add_subcommand("optimum", "print each stage's K* (DARE of the true model) and closed-loop spectral radius as JSON");
+  cmd->footer("Example: scl optimum aircraft/himat_pitch");
   cmd->add_option("config", *config, "config file or built-in name")->required();
   cmd->add_option("--set", *sets, "override a config value: yaml.path=value (repeatable)");
   cmd->callback([config, sets, &globals]() {

@@ -6,6 +6,7 @@
 #include "commands.hpp"
 #include "common.hpp"
 #include "common/error.hpp"
+#include "embedded_configs.hpp"
 #include "experiment/run.hpp"
 #include "io/hdf5_writer.hpp"
 #include "scl/version.hpp"
@@ -64,6 +65,13 @@ void add_run_command(CLI::App& app, Globals& globals) {
   cmd->add_option("--set", args->sets, "override a config value: yaml.path=value (repeatable)");
   cmd->add_option("--max-memory", args->max_memory,
                   "refuse the run if its memory estimate exceeds this (e.g. 4G; default 2G, capped by ulimit -v/-d)");
+  std::string footer =
+      "Example: scl run msd/one_mass --seed 3 --out one_mass.h5\n"
+      "Built-in configs (the files under configs/, built into scl; * the default experiment):\n";
+  for (const auto& e : embedded_configs())
+    footer += fmt::format("  {}{}\n", e.name, std::string(e.name) == default_config_name() ? " *" : "");
+  footer += "Or a file: scl run my_plant.yaml (docs/config-reference.md has the schema).";
+  cmd->footer(footer);
   cmd->callback([args, &globals]() { globals.exit_code = run_command(*args, globals); });
 }
 

@@ -86,6 +86,7 @@ std::string format_share(const Share& s) {
 void add_stats_command(CLI::App& app, Globals& globals) {
   auto inputs = std::make_shared<std::vector<std::string>>();
   CLI::App* cmd = app.add_subcommand("stats", "statistics of sweep summaries, per config and stage");
+  cmd->footer("Example: scl stats sweep/summary.csv (from scl sweep ... --out sweep)");
   cmd->add_option("summary", *inputs, "summary.csv files (or directories holding one)")->required();
   cmd->callback([inputs, &globals]() {
     namespace fs = std::filesystem;

@@ -320,6 +320,7 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
 void add_sweep_command(CLI::App& app, Globals& globals) {
   auto args = std::make_shared<SweepArgs>();
   CLI::App* cmd = app.add_subcommand("sweep", "Monte Carlo sweep over seeds, in parallel on this machine");
+  cmd->footer("Example: scl sweep msd/curriculum --runs 20 --jobs 2 --out sweep && scl stats sweep");
   cmd->add_option("config", args->config, "config file or built-in name")->required();
   cmd->add_option("--runs", args->runs, "number of runs (seeds first-seed ...)")->required();
   cmd->add_option("--first-seed", args->first_seed, "first seed (default 1)");

@@ -14,6 +14,7 @@ void add_validate_command(CLI::App& app, Globals& globals) {
   auto sets = std::make_shared<std::vector<std::string>>();
   auto max_memory = std::make_shared<std::string>();
   CLI::App* cmd = app.add_subcommand("validate", "check a config and print it resolved (every default filled in)");
+  cmd->footer("Example: scl validate msd/one_mass --set stages[0].duration=20");
   cmd->add_option("config", *config, "config file or built-in name")->required();
   cmd->add_option("--set", *sets, "override a config value: yaml.path=value (repeatable)");
   cmd->add_option("--max-memory", *max_memory, "the memory limit to compare the estimate with (default 2G)");

@@ -19,6 +19,14 @@ int main(int argc, char** argv) {
   CLI::App app{"scl: safe curriculum learning of tracking controllers for unknown linear systems.\n"
                "Without a subcommand, runs the default experiment."};
   app.set_version_flag("--version", std::string("scl ") + scl::kVersion);
+  app.footer(
+      "Examples:\n"
+      "  scl                                   the default experiment (msd/safe_curriculum)\n"
+      "  scl run msd/one_mass --out r.h5       a built-in config; `scl run --help` lists them\n"
+      "  scl validate my_plant.yaml            check your own config, print it resolved\n"
+      "  scl sweep msd/curriculum --runs 20 --out sweep && scl stats sweep\n"
+      "`scl COMMAND --help` shows a command's options and an example. Documentation: README.md\n"
+      "and docs/ of the source (installed: /usr/share/doc/scl).");
   app.require_subcommand(0, 1);
   app.fallthrough();  // global flags such as --quiet may follow the subcommand
   scl::app::Globals globals;

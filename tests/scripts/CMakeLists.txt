@@ -32,3 +32,22 @@ set_tests_properties(python_reader PROPERTIES TIMEOUT 120
 # cell that raises fails the test.
 add_test(NAME notebook COMMAND ${PROJECT_SOURCE_DIR}/tests/scripts/notebook_test.sh $<TARGET_FILE:scl>)
 set_tests_properties(notebook PROPERTIES TIMEOUT 180)
+
+# Docs that cannot rot (tests/scripts/docs_check.py): the marked code blocks of README.md and
+# docs/*.md run in a scratch copy of the source tree with the built scl on PATH (```sh run,
+# ```python run, ```yaml file=NAME); every relative link, figure and anchor resolves; the config
+# reference and the loader's strict key lists agree both ways (and every --set path in the docs
+# names loader keys); no machine paths or development-process words in the user-facing files;
+# `scl --help` and every subcommand's name an example and `scl run --help` lists every config.
+set(docs_check /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/docs_check.py)
+# The examples run about 30 runs of built-in configs (some seconds in Release); like
+# result_digest, not in the sanitizer build, whose -O1 Debug binary takes minutes for them.
+if(NOT SCL_SANITIZE)
+  add_test(NAME docs_examples COMMAND ${docs_check} examples --root ${PROJECT_SOURCE_DIR} --scl $<TARGET_FILE:scl>)
+  set_tests_properties(docs_examples PROPERTIES TIMEOUT 300)
+endif()
+add_test(NAME docs_links COMMAND ${docs_check} links --root ${PROJECT_SOURCE_DIR})
+add_test(NAME docs_config_keys COMMAND ${docs_check} config-keys --root ${PROJECT_SOURCE_DIR})
+add_test(NAME docs_words COMMAND ${docs_check} words --root ${PROJECT_SOURCE_DIR})
+add_test(NAME cli_help COMMAND ${docs_check} help --root ${PROJECT_SOURCE_DIR} --scl $<TARGET_FILE:scl>)
+set_tests_properties(docs_links docs_config_keys docs_words cli_help PROPERTIES TIMEOUT 60)
