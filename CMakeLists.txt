@@ -64,7 +64,7 @@ install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs
 
 # `cpack -G DEB` in the build directory: a Debian package for /usr. The shared-library
 # dependencies of bin/scl are found by dpkg-shlibdeps (libyaml-cpp0.7, libhdf5-103-1,
-# libspdlog1.10, libfmt9, libc6, libstdc++6, libgcc-s1 on Debian 12); the Python reader needs
+# libspdlog1.10-fmt9, libfmt9, libc6, libstdc++6, libgcc-s1 on Debian 12); the Python reader needs
 # numpy and h5py; pandas, matplotlib and Jupyter are for its DataFrames and the notebook.
 # cpack (and `make install`) install what is built and do not build `all` first, so that a
 # package needs the scl target only (scripts/package-test builds it), not the test suite.

@@ -28,3 +28,8 @@ target_include_directories(scl PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(scl PRIVATE scl::experiment scl::config scl::io CLI11::CLI11 spdlog::spdlog
   fmt::fmt Threads::Threads)
 install(TARGETS scl RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+# Built with the install RPATH (none): every library it needs resolves by SONAME from the system
+# directories (Debian's HDF5 is linked through the symlink directory hdf5/serial/, but its
+# libhdf5_serial.so.103 lives in /usr/lib/<triplet>), and CMake's install-time RPATH rewrite
+# fails on the build RPATH it derives from that directory (a trailing ':').
+set_target_properties(scl PROPERTIES BUILD_WITH_INSTALL_RPATH ON)
