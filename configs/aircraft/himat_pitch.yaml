@@ -1,6 +1,6 @@
 # Primary flight control of a published aircraft model beyond the thesis: the pitch axis of NASA's
 # HiMAT (Highly Maneuverable Aircraft Technology) remotely piloted research vehicle, a generic-LTI
-# example learned online (README "Your own plant").
+# example learned online (docs/own-plant.md).
 #
 # Source of the numbers (read through the project's search tool, not typed from memory):
 # - MathWorks Robust Control Toolbox demo hmatdemo.m, "H-Infinity Fighter Design Demonstration

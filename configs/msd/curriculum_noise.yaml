@@ -23,7 +23,7 @@ defaults:
     algorithm: vi
     discount: 0.8
     sample_factor: 20
-    # scl's all-data estimator (README, "Learning under measurement noise"): the first update
+    # scl's all-data estimator (docs/method.md, "Learning under measurement noise"): the first update
     # after one epoch (20 · (d(d+1)/2 + 1) steps), then one VI sweep on all the stage's data every
     # 100 steps (1 s). Measured against the thesis' per-epoch estimator (`estimator: epoch`).
     # Instrument: two-stage least squares (consistent under the noise); against least squares

@@ -25,7 +25,7 @@
 #    the noise too), so its 3σ bounds held every true parameter of stage 3 in only 69.7 % of the
 #    recorded steps (seeds 1–200); wider bounds do not cure a bias (λ = 4: 92.6 %). The
 #    instrumental estimator (2SLS with instruments [y_{k−1}; u_{k−1}; e_k], MA(1) sandwich
-#    covariance; README "Identification under noise") is consistent and its σ is calibrated
+#    covariance; docs/safety.md) is consistent and its σ is calibrated
 #    (final errors / σ: standard deviation 0.99 over 50 runs), so λ is chosen for simultaneous
 #    coverage of stage 3's 58 parameters: at λ = 3 all of them hold in 84.7 % of the steps
 #    (0.9973⁵⁸ ≈ 86 %), at λ = 4 in 99.3 % (seeds 1–1000: 99.65 / 99.43 / 99.28 % in stages 1–3).
@@ -45,7 +45,7 @@
 # projection 16–21 steps (the authors' code accepts 16–21 for the thesis' "20"), FSS ±0.5 m on
 # the restricted state m3.x (the last mass), sensor reach 0.1 m, α = 10 % random candidates,
 # δ = 0.2 on every position and velocity. Options for the original's flaws (each documented in
-# the README): keep_excitation false (the original drops the PE during interventions; set it
+# docs/safety.md): keep_excitation false (the original drops the PE during interventions; set it
 # true for the thesis' recommendation), noise_in_initial true, include_supervisor true.
 # scl extension, on here: model_backup true — the certainty-equivalent LQT gain of the identified
 # model is the second backup candidate (after the agent's gain), and the last resort applies it
@@ -74,7 +74,7 @@ defaults:
     algorithm: vi
     discount: 0.8
     sample_factor: 20
-    # scl's all-data estimator (README, "Learning under measurement noise"): the first update
+    # scl's all-data estimator (docs/method.md, "Learning under measurement noise"): the first update
     # after one epoch (20 · (d(d+1)/2 + 1) steps), then one VI sweep on all the stage's data every
     # 100 steps (1 s). Measured against the thesis' per-epoch estimator (`estimator: epoch`).
     # Instrument: two-stage least squares (consistent under the noise); against least squares

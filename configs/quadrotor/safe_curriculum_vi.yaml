@@ -37,7 +37,7 @@ seed: 1
 defaults:
   dt: 0.01
   plant: {type: quadrotor, reduced: true}
-  # scl's all-data estimator with 5 VI sweeps per update (README "Learning under measurement
+  # scl's all-data estimator with 5 VI sweeps per update (docs/method.md, "Learning under measurement
   # noise"); the thesis' epoch estimator (`--set defaults.agent.estimator=epoch --set
   # defaults.agent.sweeps=1`) ends the roll stage with gain errors of 0.02–5.6 (30 seeds: 4
   # non-stabilising), and the next stage's held policy then carries that gain.
