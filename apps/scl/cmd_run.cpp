@@ -20,15 +20,18 @@ struct RunArgs {
   std::string out;
   std::vector<std::string> sets;
   std::string max_memory;
+  std::string record;  ///< --record: "" (the config's, else full), full, summary, decimated:N
 };
 
 int run_command(const RunArgs& args, const Globals& globals) {
   spdlog::set_level(globals.quiet ? spdlog::level::err : spdlog::level::info);
-  const experiment::RunSpec spec = load_spec(args.config, args.sets, args.seed);
+  const experiment::RunSpec spec =
+      load_spec(args.config, args.sets, args.seed, record_options(args.record, experiment::RecordSpec{}));
   check_memory(spec, memory_limit(args.max_memory));  // refuse before any work
   const std::string out = args.out.empty() ? default_output_path(spec) : args.out;
   check_output_file(out, spec.source);
   io::ensure_writable(out);  // fail before the run, not after it
+  check_disk(spec, out, 1);
 
   install_signal_handlers();
   Progress progress(!globals.quiet);
@@ -62,6 +65,11 @@ void add_run_command(CLI::App& app, Globals& globals) {
   cmd->add_option("--seed", args->seed, "seed (overrides the config's)");
   cmd->add_option("--out", args->out, "result file (default results/<config name>/<UTC time>-seed<N>.h5)");
   cmd->add_option("--set", args->sets, "override a config value: yaml.path=value (repeatable)");
+  cmd->add_option("--record", args->record,
+                  "what the result file keeps of every stage, over the config's record: full (every "
+                  "step), summary (metrics, final kernel, gain and model, update history; no per-step "
+                  "series) or decimated:N (the per-step series every N-th step); default: the config's "
+                  "record:, else full");
   cmd->add_option("--max-memory", args->max_memory,
                   "refuse the run if its memory estimate exceeds this (e.g. 4G; default 2G, capped by ulimit -v/-d)");
   cmd->callback([args, &globals]() { globals.exit_code = run_command(*args, globals); });

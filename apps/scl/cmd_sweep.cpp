@@ -43,6 +43,7 @@ struct SweepArgs {
   std::string max_memory;
   std::vector<std::string> sets;
   std::string shard;  ///< "i/n": this process runs share i (0-based) of n
+  std::string record;  ///< --record: "" (the config's, else summary), full, summary, decimated:N
   bool resume{false};
   std::string emit_slurm;  ///< write a submission script instead of running
   int slurm_shards{4};
@@ -75,6 +76,7 @@ int emit_slurm(const SweepArgs& a, const std::string& self) {
   const std::string config = fs::exists(a.config) ? fs::absolute(a.config).string() : a.config;
   std::string sets;
   for (const auto& s : a.sets) sets += " --set " + shell_quote(s);
+  if (!a.record.empty()) sets += " --record " + shell_quote(a.record);
   const std::string part = a.slurm_partition.empty() ? "" : "#SBATCH --partition=" + a.slurm_partition + "\n";
   std::string shards;
   for (int i = 0; i < a.slurm_shards; ++i) shards += " " + shell_quote(out + "/shard-" + std::to_string(i));
@@ -170,7 +172,10 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
   if (args.first_seed > kMaxSeed || static_cast<std::uint64_t>(args.runs - 1) > kMaxSeed - args.first_seed)
     throw InputError(fmt::format("--first-seed: seeds {} .. {} + {} exceed the largest seed 9223372036854775807",
                                  args.first_seed, args.first_seed, args.runs - 1));
-  const experiment::RunSpec base = load_spec(args.config, args.sets, std::nullopt);
+  experiment::RecordSpec sweep_default;  // docs/config-reference.md, `record`
+  sweep_default.level = experiment::RecordLevel::kSummary;
+  const experiment::RunSpec base =
+      load_spec(args.config, args.sets, std::nullopt, record_options(args.record, sweep_default));
   if (!args.emit_slurm.empty())
     return emit_slurm(args, std::filesystem::canonical("/proc/self/exe").string());
   const std::filesystem::path dir(args.out);
@@ -212,6 +217,17 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
     check_output_file(file.string(), base.source);
     if (i == 0) io::ensure_writable(file.string());  // a name with '/' has its own directory
   }
+  // Disk: the files still to write (a replaced file frees its old bytes at the rename; `jobs`
+  // temporaries exist at once) and summary.csv (a few hundred bytes a row), before any work.
+  std::uint64_t to_write = static_cast<std::uint64_t>(jobs);
+  for (int i = 0; i < count; ++i) {
+    std::error_code ec;
+    const auto seed = args.first_seed + static_cast<std::uint64_t>(first + i);
+    if (!std::filesystem::exists(dir / fmt::format("{}-seed{}.h5", base.name, seed), ec)) ++to_write;
+  }
+  check_disk(base, (dir / fmt::format("{}-seed{}.h5", base.name, args.first_seed + first)).string(),
+             std::min<std::uint64_t>(to_write, static_cast<std::uint64_t>(count)),
+             512 * static_cast<std::uint64_t>(count) * base.stages.size());
   std::vector<RunRow> rows(static_cast<std::size_t>(count));
   std::atomic<int> next{0};
   std::atomic<int> done_count{0}, resumed{0}, failed_count{0};
@@ -329,6 +345,12 @@ void add_sweep_command(CLI::App& app, Globals& globals) {
                   "refused, and fewer runs go in parallel when they would exceed it together");
   cmd->add_option("--out", args->out, "output directory")->required();
   cmd->add_option("--set", args->sets, "override a config value: yaml.path=value (repeatable)");
+  cmd->add_option("--record", args->record,
+                  "what each run's file keeps, over the config's record: summary (metrics, final kernel, "
+                  "gain and model, update history: tens of KB a run), full (every step: MBs a run) or "
+                  "decimated:N (the per-step series every N-th step). Default: the config's record:, "
+                  "else summary, because a sweep is read for its rates and metrics (summary.csv, scl "
+                  "stats), which every level keeps exactly; rerun a seed with scl run for its series");
   cmd->add_option("--shard", args->shard, "run only share i of n (0-based), e.g. 2/4: a contiguous block of the seeds");
   cmd->add_flag("--resume", args->resume, "skip runs whose result file is complete (their metrics are read back)");
   cmd->add_option("--emit-slurm", args->emit_slurm, "write a Slurm submission script (job array + dependent merge) instead of running");

@@ -25,6 +25,9 @@ void add_validate_command(CLI::App& app, Globals& globals) {
     fmt::print("{}# memory estimate: {} bytes ({}) per run; limit {}{}\n", spec.resolved_yaml, need,
                experiment::format_bytes(need), experiment::format_bytes(limit),
                need > limit ? ": over the limit, scl run and sweep refuse it" : "");
+    const std::uint64_t disk = experiment::estimate_run_disk(spec);
+    fmt::print("# disk estimate: {} bytes ({}) per result file at its record levels\n", disk,
+               experiment::format_bytes(disk));
     std::fflush(stdout);  // the resolved config first, then the warnings
     for (const auto& w : unstabilising_optimum_warnings(spec)) eprint("scl validate: {}\n", w);
     for (const auto& w : unsafe_start_warnings(spec)) eprint("scl validate: {}\n", w);

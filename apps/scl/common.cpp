@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <sys/resource.h>
+#include <sys/statvfs.h>
 
 #include <algorithm>
 #include <chrono>
@@ -21,19 +22,27 @@
 
 namespace scl::app {
 
+config::LoadOptions record_options(const std::string& option, experiment::RecordSpec unset) {
+  config::LoadOptions out;
+  out.unset_record = unset;
+  if (!option.empty()) out.record = config::parse_record_option(option);
+  return out;
+}
+
 experiment::RunSpec load_spec(const std::string& config, const std::vector<std::string>& sets,
-                              std::optional<std::uint64_t> seed) {
+                              std::optional<std::uint64_t> seed, const config::LoadOptions& record) {
   experiment::RunSpec spec;
   const std::string name = config.empty() ? default_config_name() : config;
   bool loaded = false;
   if (config.empty() || !std::filesystem::exists(config)) {
     for (const auto& e : embedded_configs())
       if (name == e.name) {
-        spec = config::load_string(e.text, std::string("<built-in>/configs/") + e.name + ".yaml", sets);
+        spec = config::load_string(e.text, std::string("<built-in>/configs/") + e.name + ".yaml", sets,
+                                   record);
         loaded = true;
       }
   }
-  if (!loaded) spec = config::load_file(config, sets);
+  if (!loaded) spec = config::load_file(config, sets, record);
   if (seed) {
     // The resolved config stores the seed as a YAML integer, which the loader reads up to 2^63-1.
     if (*seed > static_cast<std::uint64_t>(INT64_MAX))
@@ -105,6 +114,32 @@ void check_memory(const experiment::RunSpec& spec, std::uint64_t limit) {
       spec.source.empty() ? spec.name : spec.source, experiment::format_bytes(need), need,
       experiment::format_bytes(limit), worst, experiment::format_bytes(worst_memory.record),
       experiment::format_bytes(worst_memory.working)));
+}
+
+void check_disk(const experiment::RunSpec& spec, const std::string& out, std::uint64_t runs,
+                std::uint64_t extra) {
+  namespace fs = std::filesystem;
+  fs::path dir = fs::path(out).parent_path();
+  if (dir.empty()) dir = ".";
+  struct statvfs st {};
+  if (::statvfs(dir.c_str(), &st) != 0) return;  // ensure_writable reports an unusable directory
+  const std::uint64_t free = static_cast<std::uint64_t>(st.f_bavail) * st.f_frsize;
+  const std::uint64_t per_run = experiment::estimate_run_disk(spec);
+  const std::uint64_t need =
+      runs > 0 && per_run > (UINT64_MAX - extra) / runs ? UINT64_MAX : per_run * runs + extra;
+  if (need <= free) return;
+  std::string levels;
+  for (const auto& s : spec.stages) {
+    const std::string l = s.record.level == experiment::RecordLevel::kDecimated
+                              ? fmt::format("decimated:{}", s.record.every)
+                              : std::string(experiment::to_string(s.record.level));
+    if (levels.find(l) == std::string::npos) levels += (levels.empty() ? "" : ", ") + l;
+  }
+  throw InputError(fmt::format(
+      "{}: {} needs an estimated {} of disk ({} bytes; {} per run at record level {}), more than the "
+      "{} free on {}; record less (--record summary or decimated:N), shorten the stages or free space",
+      out, runs == 1 ? "the run" : fmt::format("the {} runs", runs), experiment::format_bytes(need), need,
+      experiment::format_bytes(per_run), levels, experiment::format_bytes(free), dir.string()));
 }
 
 void check_output_file(const std::string& out, const std::string& config_file) {

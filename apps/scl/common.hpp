@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "config/loader.hpp"
 #include "experiment/record.hpp"
 #include "experiment/spec.hpp"
 #include "io/hdf5_writer.hpp"
@@ -19,10 +20,16 @@ namespace scl::app {
 enum ExitCode { kOk = 0, kRunFailure = 1, kBadInput = 2, kInterrupted = 130 };
 
 /// Loads `config` (a file, or the name of a built-in config such as "msd/one_mass", or "" for
-/// the default experiment), applies --set overrides and the --seed override.
+/// the default experiment), applies --set overrides, the record levels of `record` and the --seed
+/// override.
 /// @throws InputError.
 experiment::RunSpec load_spec(const std::string& config, const std::vector<std::string>& sets,
-                              std::optional<std::uint64_t> seed);
+                              std::optional<std::uint64_t> seed,
+                              const config::LoadOptions& record = {});
+
+/// LoadOptions for a command whose stages default to `unset` and whose --record option is
+/// `option` ("" when not given). @throws InputError for a malformed option.
+config::LoadOptions record_options(const std::string& option, experiment::RecordSpec unset);
 
 /// The memory limit of a run or sweep in bytes: `option` ("2G", "512M", "1.5GiB", bytes) if not
 /// empty, else kDefaultMemoryLimit; never above RLIMIT_AS or RLIMIT_DATA when those are set.
@@ -37,6 +44,12 @@ bool address_space_limited();
 
 /// Refuses (InputError: the estimate and the limit) a run whose memory estimate exceeds `limit`.
 void check_memory(const experiment::RunSpec& spec, std::uint64_t limit);
+
+/// Refuses (InputError "<out>: ... needs an estimated X of disk ..., more than the Y free on
+/// <dir>") `runs` result files of `spec` (experiment::estimate_run_disk each) and `extra` bytes
+/// that would not fit the free space of the file system of `out`'s directory, before any work.
+void check_disk(const experiment::RunSpec& spec, const std::string& out, std::uint64_t runs,
+                std::uint64_t extra = 0);
 
 /// Refuses (InputError "<out>: ...") an output file that would replace something other than a
 /// result: an existing directory, a symbolic link, a device node, FIFO or socket, or the config

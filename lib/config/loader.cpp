@@ -754,12 +754,50 @@ experiment::SafetySpec read_safety(const Field& f, const Signals& sig,
   return s;
 }
 
-/// Reads stage `index`; returns the numbers it records (for the per-run limit).
-double read_stage(const Field& f, std::size_t index, StageSpec* s) {
+constexpr const char* kRecordForm =
+    "expected full, summary or {type: decimated, every: N} with an integer N from 1 to 1e8";
+
+/// `record`: full | summary | {type: full | summary} | {type: decimated, every: N}.
+experiment::RecordSpec read_record(const Field& f) {
+  using experiment::RecordLevel;
+  experiment::RecordSpec r;
+  if (f.node->is_map()) {
+    const MapField m(f, {"type", "every"});
+    const Field type = m.need("type");
+    if (type.node->kind != Node::Kind::kScalar)
+      type.fail(std::string(kRecordForm) + ", got " + type.node->describe());
+    r.level = static_cast<RecordLevel>(read_choice(type, {"full", "decimated", "summary"}));
+    if (auto v = m.get("every")) {
+      if (r.level != RecordLevel::kDecimated)
+        v->fail(std::string("every is only for type: decimated (") + kRecordForm + ")");
+      r.every = read_integer(*v, 1, 100000000);
+    } else if (r.level == RecordLevel::kDecimated) {
+      Field{f.node, f.path + ".every"}.fail(std::string("required key is missing (") + kRecordForm + ")");
+    }
+    return r;
+  }
+  if (f.node->kind == Node::Kind::kScalar && f.node->scalar == "full") return r;
+  if (f.node->kind == Node::Kind::kScalar && f.node->scalar == "summary") {
+    r.level = RecordLevel::kSummary;
+    return r;
+  }
+  f.fail(std::string(kRecordForm) + ", got " + f.node->describe());
+}
+
+/// Numbers a stage keeps per recorded row of its per-step series: t, x, x_meas, r, u, u_agent,
+/// cost.
+double numbers_per_row(const Signals& sig) {
+  return static_cast<double>(2 * sig.states.size() + sig.references.size() +
+                             2 * sig.inputs.size() + 2);
+}
+
+/// Reads stage `index`; returns the numbers it records per row of its per-step series (for the
+/// per-run limit, which counts the rows its record level keeps).
+double read_stage(const Field& f, std::size_t index, const LoadOptions& options, StageSpec* s) {
   const MapField m(
       f, {"name", "dt", "duration", "episodes", "plant", "reference", "agent", "task", "excitation",
           "noise", "bounds", "initial_state", "supervisor", "fatal_bounds", "transfer",
-          "rmse_after", "sysid", "safety", "divergence_limit"});
+          "rmse_after", "sysid", "safety", "divergence_limit", "record"});
   Node storage;
   s->name = "stage" + std::to_string(index);
   if (auto v = m.get("name")) s->name = read_name(*v);
@@ -811,8 +849,10 @@ double read_stage(const Field& f, std::size_t index, StageSpec* s) {
       f.fail("safety: sherpa needs input bounds (bounds.lower, bounds.upper)");
   }
   if (initial_policy) read_initial_policy(*initial_policy, s, sig, model);
-  // t, x, x_meas, r, u, u_agent, cost per step.
-  return steps * static_cast<double>(2 * n + p + 2 * mi + 2);
+  s->record = options.unset_record;
+  if (auto v = m.get("record")) s->record = read_record(*v);
+  if (options.record) s->record = *options.record;
+  return numbers_per_row(sig);
 }
 
 /// Why `name` cannot name results (results/<name>/, <name>-seed<N>.h5, a summary.csv cell), or
@@ -836,7 +876,7 @@ std::string config_name_problem(const std::string& name) {
   return {};
 }
 
-experiment::RunSpec read_run(const Node& root, const std::string& source) {
+experiment::RunSpec read_run(const Node& root, const std::string& source, const LoadOptions& options) {
   const MapField m(Field{&root, ""}, {"name", "description", "seed", "defaults", "stages"});
   experiment::RunSpec spec;
   spec.source = source;
@@ -864,29 +904,55 @@ experiment::RunSpec read_run(const Node& root, const std::string& source) {
   for (const Field& item : read_list(stages, true)) {
     const Node merged = merge(*defaults, *item.node);
     const std::size_t index = spec.stages.size();
-    recorded += read_stage(Field{&merged, item.path}, index, &spec.stages.emplace_back());
+    StageSpec& stage = spec.stages.emplace_back();
+    const double per_row = read_stage(Field{&merged, item.path}, index, options, &stage);
+    recorded += per_row * static_cast<double>(stage.record.rows(stage.steps() * stage.episodes));
   }
   if (!(recorded <= kMaxRecordedNumbers))
     stages.fail("the run records " + fmt::format("{:.3g}", recorded) +
-                " numbers (sum over stages of steps x (2n + p + 2m + 2)), more than the limit "
-                "of 2e9");
+                " numbers (sum over stages of recorded steps x (2n + p + 2m + 2)), more than the "
+                "limit of 2e9; record fewer steps (record: summary or {type: decimated, every: N})");
   return spec;
 }
 
 }  // namespace
 
+experiment::RecordSpec parse_record_option(const std::string& text) {
+  experiment::RecordSpec r;
+  const auto bad = [&]() {
+    return InputError("--record: expected full, summary or decimated:N with an integer N from 1 "
+                      "to 1e8, got \"" + text + "\"");
+  };
+  if (text == "full") return r;
+  if (text == "summary") {
+    r.level = experiment::RecordLevel::kSummary;
+    return r;
+  }
+  const std::string prefix = "decimated:";
+  if (text.compare(0, prefix.size(), prefix) != 0) throw bad();
+  const std::string digits = text.substr(prefix.size());
+  if (digits.empty() || digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos)
+    throw bad();
+  r.every = std::stoll(digits);
+  if (r.every < 1 || r.every > 100000000) throw bad();
+  r.level = experiment::RecordLevel::kDecimated;
+  return r;
+}
+
 experiment::RunSpec load_string(const std::string& yaml, const std::string& source_name,
-                                const std::vector<std::string>& overrides) {
+                                const std::vector<std::string>& overrides,
+                                const LoadOptions& options) {
   if (yaml.size() > kMaxConfigBytes)
     throw InputError(source_name + ": config larger than the limit of 1 MiB (1048576 bytes)");
   Node root = parse_document(yaml, source_name);
   for (const auto& o : overrides) apply_override(root, o);
-  experiment::RunSpec spec = read_run(root, source_name);
+  experiment::RunSpec spec = read_run(root, source_name, options);
   spec.resolved_yaml = to_yaml(spec);
   return spec;
 }
 
-experiment::RunSpec load_file(const std::string& path, const std::vector<std::string>& overrides) {
+experiment::RunSpec load_file(const std::string& path, const std::vector<std::string>& overrides,
+                              const LoadOptions& options) {
   std::error_code ec;
   if (std::filesystem::is_directory(path, ec))
     throw InputError(path + ": cannot open config file: " + std::strerror(EISDIR));
@@ -906,7 +972,7 @@ experiment::RunSpec load_file(const std::string& path, const std::vector<std::st
   if (failed) throw InputError(path + ": cannot read config file: " + std::strerror(err));
   if (text.size() > kMaxConfigBytes)
     throw InputError(path + ": config file larger than the limit of 1 MiB (1048576 bytes)");
-  return load_string(text, path, overrides);
+  return load_string(text, path, overrides, options);
 }
 
 }  // namespace scl::config

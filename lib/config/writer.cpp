@@ -288,6 +288,11 @@ void write_stage(Block b, const experiment::StageSpec& s) {
   } else {
     b.add("safety", "{type: none}");
   }
+  // Full is the default and is left out, so full-level results keep the config text (and
+  // config_sha256) they had before record levels existed.
+  if (s.record.level == experiment::RecordLevel::kSummary) b.add("record", "summary");
+  if (s.record.level == experiment::RecordLevel::kDecimated)
+    b.add("record", "{type: decimated, every: " + std::to_string(s.record.every) + "}");
 }
 
 }  // namespace

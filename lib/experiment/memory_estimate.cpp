@@ -46,7 +46,12 @@ StageMemory estimate_stage_memory(const StageSpec& stage) {
   // Per step: doubles t, x, x_meas, r, u, u_agent, cost, sss_lower, sss_upper; int32 episode,
   // backup_steps_left, candidates_tried, backup_index; int8 safety_mode, backup_source.
   const double per_step = 8.0 * (1 + 2 * n + p + 2 * m + 1 + 2 * nr) + 4.0 * 4 + 2.0;
-  double record = steps * per_step;
+  // The rows the record level keeps (all, every N-th, none).
+  const double rows_kept =
+      static_cast<double>(stage.record.rows(stage.steps() * static_cast<std::int64_t>(stage.episodes)));
+  double record = rows_kept * per_step;
+  // The file holds the same per-step bytes (the int32/int8 series included in per_step).
+  double disk = rows_kept * per_step;
 
   // Kernel updates: one per epoch that can end in the stage, each with an H and a K block.
   const bool all_data = stage.learner.estimator == agent::Estimator::kAllData;
@@ -59,15 +64,29 @@ StageMemory estimate_stage_memory(const StageSpec& stage) {
     const double updates = all_data && every > 0 && steps >= epoch
                                ? 1 + std::floor((steps - epoch) / every)
                                : std::floor(steps / std::max(1.0, epoch));
-    record += updates * (96.0 + 8.0 * (d * d + ma * nx) + 2 * kBlockOverhead);
+    // The summary level keeps no per-update H and K.
+    record += stage.record.per_update_matrices()
+                  ? updates * (96.0 + 8.0 * (d * d + ma * nx) + 2 * kBlockOverhead)
+                  : updates * 20.0;
+    // kernel/{t, status, condition, rank, gain_error, closed_loop_radius} and H, K; at the
+    // summary level kernel/{t, status, gain_error}.
+    disk += stage.record.per_update_matrices() ? updates * (40.0 + 8.0 * (d * d + ma * nx))
+                                               : updates * 20.0;
   }
   // Identification rows every record_every steps: [vec(A) vec(B) vec(F)] estimate and bound.
   const bool identifies = sherpa != nullptr || stage.sysid.enabled;
   double working = 0.0;
   if (identifies) {
     const double params = n * (n + m) + p * p;
-    const double rows = std::floor(steps / std::max(1, stage.sysid.record_every)) + 1;
+    const double stride = stage.record.level == RecordLevel::kDecimated
+                              ? static_cast<double>(stage.record.every)
+                              : 1.0;
+    const double rows =
+        stage.record.level == RecordLevel::kSummary
+            ? 0.0
+            : std::floor(steps / (std::max(1, stage.sysid.record_every) * stride)) + 1;
     record += rows * (16.0 * params + 16.0);
+    disk += rows * (16.0 * params + 16.0) + 16.0 * params;  // and the final model
     if (stage.sysid.options.window == sysid::Window::kSliding)
       working += 8.0 * static_cast<double>(stage.sysid.options.window_length) * (2 * n + m + 2 * p);
     working += 8.0 * 4 * (n + m + n + p) * (n + m + n + p);  // factors and sums
@@ -94,7 +113,14 @@ StageMemory estimate_stage_memory(const StageSpec& stage) {
     // The learner's epoch regressor Phi (rows x columns), its QR copy, and three row vectors.
     working += 8.0 * epoch * (2 * columns + 3);
   }
-  return {to_bytes(record), to_bytes(working)};
+  return {to_bytes(record), to_bytes(working), to_bytes(disk)};
+}
+
+std::uint64_t estimate_run_disk(const RunSpec& spec) {
+  std::uint64_t bytes = add(kDiskBytesPerStage, 2 * static_cast<std::uint64_t>(spec.resolved_yaml.size()));
+  for (const StageSpec& s : spec.stages)
+    bytes = add(bytes, add(kDiskBytesPerStage, estimate_stage_memory(s).disk));
+  return bytes;
 }
 
 std::uint64_t estimate_run_memory_without_baseline(const RunSpec& spec) {

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "experiment/record_spec.hpp"
 #include "sysid/uncertain_model.hpp"
 
 namespace scl::experiment {
@@ -20,8 +21,8 @@ struct KernelUpdate {
   int rank{0};          ///< numerical rank of the regressor
   double gain_error{0.0};          ///< ‖K − K*‖_F / ‖K*‖_F after the update
   double closed_loop_radius{0.0};  ///< ρ of the true plant under the full gain
-  Eigen::MatrixXd H;
-  Eigen::MatrixXd K;
+  Eigen::MatrixXd H;  ///< 0x0 at the summary level
+  Eigen::MatrixXd K;  ///< 0x0 at the summary level
 };
 
 struct StageMetrics {
@@ -71,6 +72,9 @@ struct StageRecord {
   std::vector<std::string> kernel_names;       ///< names of Z = [x; r; u_a]
   std::vector<std::string> tracking_names;     ///< "state-reference" per tracking row
   std::int64_t steps{0};                       ///< steps actually simulated
+  /// What the per-step series below keep: at full level row k is step k; decimated, row j is
+  /// step j · every; at the summary level they are empty (record.rows(steps) rows in all).
+  RecordSpec record;
   Eigen::VectorXd t;
   Eigen::VectorXi episode;
   RowMatrix x, x_meas, r, u, u_agent;
@@ -80,14 +84,22 @@ struct StageRecord {
   RowMatrix sss_lower, sss_upper;             ///< N x r (±inf while empty)
   std::vector<std::int32_t> backup_steps_left, candidates_tried, backup_index;
   std::vector<std::int8_t> backup_source;  ///< safety::BackupSource per step
-  // Identification, every record_every steps: [vec(A) vec(B) vec(F)] row-major.
+  // Identification, every record_every steps (decimated: every record_every · every steps; none
+  // at the summary level): [vec(A) vec(B) vec(F)] row-major.
   std::vector<std::string> sysid_names;
   std::vector<double> sysid_t, sysid_coverage;
   RowMatrix sysid_estimate, sysid_bound;
   std::int64_t sysid_rows{0};
-  /// One per attempted kernel update. run_stage sizes one entry per epoch that can end in the
-  /// stage before its loop (so recording an update does not allocate) and trims the rest after.
+  /// One per attempted kernel update (full and decimated levels; empty at the summary level).
+  /// run_stage sizes one entry per epoch that can end in the stage before its loop (so
+  /// recording an update does not allocate) and trims the rest after.
   std::vector<KernelUpdate> updates;
+  /// The update history at the summary level instead (20 bytes an update, so a stage of 10⁸
+  /// steps keeps its millions of updates): t, status and gain_error of each attempted update.
+  struct UpdateHistory {
+    std::vector<double> t, gain_error;
+    std::vector<std::int32_t> status;  ///< agent::UpdateStatus
+  } history;
   Eigen::MatrixXd optimum_H, optimum_K;  ///< empty if the DARE failed
   Eigen::MatrixXd supervisor_K;          ///< m_s x (n+p)
   Eigen::MatrixXd initial_H;             ///< kernel at the start of the stage

@@ -30,6 +30,7 @@ Recorder::Recorder(const StageSpec& spec, std::uint64_t seed, int stage_index,
       C1_(agent.task().C1),
       rmse_from_(spec.rmse_after - 1e-9 * spec.dt),
       record_every_(std::max(1, spec.sysid.record_every)),
+      capacity_(spec.steps() * spec.episodes),
       A_true_(env.model().A),
       B_true_(env.model().B),
       F_true_(env.reference().F()),
@@ -37,6 +38,13 @@ Recorder::Recorder(const StageSpec& spec, std::uint64_t seed, int stage_index,
   rec_.name = spec.name;
   rec_.dt = spec.dt;
   rec_.seed = seed;
+  rec_.record = spec.record;
+  switch (spec.record.level) {
+    case RecordLevel::kFull: stride_ = 1; break;
+    case RecordLevel::kDecimated: stride_ = std::max<std::int64_t>(1, spec.record.every); break;
+    case RecordLevel::kSummary: stride_ = 0; break;
+  }
+  sysid_stride_ = static_cast<std::int64_t>(record_every_) * stride_;
   name_signals(spec, env, agent);
   rec_.restricted_names = safety.restricted_names;
   rec_.sysid_names = handoff.parameter_names();
@@ -53,7 +61,7 @@ Recorder::Recorder(const StageSpec& spec, std::uint64_t seed, int stage_index,
     rec_.transfer_source = tr->source_index;
     rec_.transfer_note = tr->note;
   }
-  size_buffers(spec.steps() * spec.episodes, agent, handoff);
+  size_buffers(capacity_, agent, handoff);
   err_.resize(C1_.rows());
   sq_err_ = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(tracking_rows_.size()));
 }
@@ -81,6 +89,8 @@ void Recorder::size_buffers(std::int64_t total, const LearningAgent& agent,
                             const ModelHandoff& handoff) {
   const agent::LqtTask& task = agent.task();
   const Eigen::Index n = task.n, p = task.p, m = task.m, ma = task.m_a(), nx = n + p;
+  const std::int64_t steps = total;
+  total = rec_.record.rows(steps);  // the rows the level keeps
   rec_.t.resize(total);
   rec_.episode.resize(total);
   rec_.x.resize(total, n);
@@ -99,7 +109,7 @@ void Recorder::size_buffers(std::int64_t total, const LearningAgent& agent,
   rec_.backup_index.assign(N, -1);
   rec_.backup_source.assign(N, 0);
   const auto nparams = static_cast<Eigen::Index>(rec_.sysid_names.size());
-  sysid_capacity_ = handoff.enabled() ? total / record_every_ + 1 : 0;
+  sysid_capacity_ = handoff.enabled() && sysid_stride_ > 0 ? steps / sysid_stride_ + 1 : 0;
   rec_.sysid_estimate.resize(sysid_capacity_, nparams);
   rec_.sysid_bound.resize(sysid_capacity_, nparams);
   rec_.sysid_t.reserve(static_cast<std::size_t>(sysid_capacity_));
@@ -107,7 +117,13 @@ void Recorder::size_buffers(std::int64_t total, const LearningAgent& agent,
   // One entry per epoch that can end in this stage (one observation per step), trimmed to
   // the attempted updates in finish().
   const std::size_t updates =
-      agent.learning() ? static_cast<std::size_t>(agent.learner().max_updates(total)) : 0;
+      agent.learning() ? static_cast<std::size_t>(agent.learner().max_updates(steps)) : 0;
+  if (!rec_.record.per_update_matrices()) {  // summary: the compact history only
+    rec_.history.t.reserve(updates);
+    rec_.history.gain_error.reserve(updates);
+    rec_.history.status.reserve(updates);
+    return;
+  }
   KernelUpdate sized;
   sized.H.resize(nx + ma, nx + ma);
   sized.K.resize(ma, nx);
@@ -115,19 +131,14 @@ void Recorder::size_buffers(std::int64_t total, const LearningAgent& agent,
 }
 
 void Recorder::proposal(std::int64_t k, const Eigen::Ref<const Eigen::VectorXd>& u) {
-  rec_.u_agent.row(k) = u.transpose();
+  if (stride_ == 0 || k % stride_ != 0) return;
+  rec_.u_agent.row(k / stride_) = u.transpose();
 }
 
 void Recorder::step(std::int64_t k, double t, int episode, const Environment& env,
                     const Eigen::Ref<const Eigen::VectorXd>& y,
                     const Eigen::Ref<const Eigen::VectorXd>& u, double cost,
                     const safety::Decision& decision) {
-  const auto ki = static_cast<std::size_t>(k);
-  rec_.safety_mode[ki] = static_cast<std::int8_t>(decision.mode);
-  rec_.backup_steps_left[ki] = decision.backup_steps_left;
-  rec_.candidates_tried[ki] = decision.candidates_tried;
-  rec_.backup_index[ki] = decision.backup_index;
-  rec_.backup_source[ki] = static_cast<std::int8_t>(decision.backup_source);
   if (decision.intervened()) ++rec_.metrics.interventions;
   switch (decision.mode) {
     case safety::Mode::kInactive: break;
@@ -136,19 +147,28 @@ void Recorder::step(std::int64_t k, double t, int episode, const Environment& en
     case safety::Mode::kBackup: ++rec_.metrics.filter_backup; break;
     case safety::Mode::kLastResort: ++rec_.metrics.filter_last_resort; break;
   }
-  if (sss_ != nullptr) {
-    rec_.sss_lower.row(k) = sss_->lower().transpose();
-    rec_.sss_upper.row(k) = sss_->upper().transpose();
-  }
   const Eigen::VectorXd& x = env.x();
   const Eigen::Index n = x.size();
-  rec_.t(k) = t;
-  rec_.episode(k) = episode;
-  rec_.x.row(k) = x.transpose();
-  rec_.x_meas.row(k) = y.head(n).transpose();
-  rec_.r.row(k) = env.r().transpose();
-  rec_.u.row(k) = u.transpose();
-  rec_.cost(k) = cost;
+  if (stride_ != 0 && k % stride_ == 0) {
+    const std::int64_t row = k / stride_;
+    const auto ri = static_cast<std::size_t>(row);
+    rec_.safety_mode[ri] = static_cast<std::int8_t>(decision.mode);
+    rec_.backup_steps_left[ri] = decision.backup_steps_left;
+    rec_.candidates_tried[ri] = decision.candidates_tried;
+    rec_.backup_index[ri] = decision.backup_index;
+    rec_.backup_source[ri] = static_cast<std::int8_t>(decision.backup_source);
+    if (sss_ != nullptr) {
+      rec_.sss_lower.row(row) = sss_->lower().transpose();
+      rec_.sss_upper.row(row) = sss_->upper().transpose();
+    }
+    rec_.t(row) = t;
+    rec_.episode(row) = episode;
+    rec_.x.row(row) = x.transpose();
+    rec_.x_meas.row(row) = y.head(n).transpose();
+    rec_.r.row(row) = env.r().transpose();
+    rec_.u.row(row) = u.transpose();
+    rec_.cost(row) = cost;
+  }
 
   certified_ = certified_ || decision.mode == safety::Mode::kApprove ||
                decision.mode == safety::Mode::kSuggest;
@@ -171,7 +191,7 @@ void Recorder::step(std::int64_t k, double t, int episode, const Environment& en
 void Recorder::identification(std::int64_t k, double t, ModelHandoff::Step step,
                               const sysid::UncertainModel& est) {
   if (step.new_model && rec_.metrics.first_model_time < 0) rec_.metrics.first_model_time = t;
-  if (k % record_every_ != 0 || rec_.sysid_rows >= sysid_capacity_) return;
+  if (sysid_stride_ == 0 || k % sysid_stride_ != 0 || rec_.sysid_rows >= sysid_capacity_) return;
   const std::int64_t row = rec_.sysid_rows++;
   rec_.sysid_t.push_back(t);
   if (!step.valid) {
@@ -193,16 +213,25 @@ void Recorder::identification(std::int64_t k, double t, ModelHandoff::Step step,
 }
 
 void Recorder::update(double t, const agent::UpdateOutcome& o, const LearningAgent& agent) {
-  if (update_count_ == rec_.updates.size()) rec_.updates.emplace_back();  // not reached: sized
-  KernelUpdate& up = rec_.updates[update_count_++];
-  up.t = t;
-  up.status = static_cast<int>(o.status);
-  up.condition = o.condition;
-  up.rank = static_cast<int>(o.rank);
-  up.H = agent.learner().H();
-  up.K = agent.learner().K();
-  up.gain_error = agent.optimum().ok() ? gain_error(agent.learner().K(), agent.optimum().K) : kNaN;
-  up.closed_loop_radius = radius_of_(agent.full_gain());
+  const double error =
+      agent.optimum().ok() ? gain_error(agent.learner().K(), agent.optimum().K) : kNaN;
+  if (!rec_.record.per_update_matrices()) {
+    // push_back within the capacity reserved for every epoch that can end: no allocation.
+    rec_.history.t.push_back(t);
+    rec_.history.status.push_back(static_cast<std::int32_t>(o.status));
+    rec_.history.gain_error.push_back(error);
+  } else {
+    if (update_count_ == rec_.updates.size()) rec_.updates.emplace_back();  // not reached: sized
+    KernelUpdate& up = rec_.updates[update_count_++];
+    up.t = t;
+    up.status = static_cast<int>(o.status);
+    up.condition = o.condition;
+    up.rank = static_cast<int>(o.rank);
+    up.H = agent.learner().H();
+    up.K = agent.learner().K();
+    up.gain_error = error;
+    up.closed_loop_radius = radius_of_(agent.full_gain());
+  }
   if (o.updated()) {
     ++rec_.metrics.updates_accepted;
   } else {
@@ -239,7 +268,7 @@ StageRecord Recorder::finish(std::int64_t steps, const LearningAgent& agent,
         "state diverged at t={:.6f} s of episode {} (a state beyond divergence_limit = {:g} or not "
         "finite); stage ended early; ",
         diverged_t_, diverged_episode_, diverged_limit_);
-  rec_.updates.resize(update_count_);
+  if (rec_.record.per_update_matrices()) rec_.updates.resize(update_count_);
   StageMetrics& mt = rec_.metrics;
   if (handoff.enabled() && handoff.model().valid) {
     mt.sysid_coverage =

@@ -25,7 +25,7 @@ namespace scl::experiment {
 
 class Recorder {
  public:
-  /// Sizes the record for spec.episodes · spec.steps() steps. `log` (may be null) gets a debug
+  /// Sizes the record for spec.episodes · spec.steps() steps at spec.record's level. `log` (may be null) gets a debug
   /// line per rejected epoch.
   Recorder(const StageSpec& spec, std::uint64_t seed, int stage_index, const Environment& env,
            const LearningAgent& agent, const SafetySetup& safety, const ModelHandoff& handoff,
@@ -33,9 +33,11 @@ class Recorder {
   Recorder(const Recorder&) = delete;
   Recorder& operator=(const Recorder&) = delete;
 
-  std::int64_t capacity() const { return static_cast<std::int64_t>(rec_.t.size()); }
+  /// Steps the stage can simulate (episodes · steps per episode).
+  std::int64_t capacity() const { return capacity_; }
 
-  // Each of the following records step k < capacity() and does not allocate.
+  // Each of the following records step k < capacity() and does not allocate. The per-step
+  // series keep the steps the stage's record level keeps (RecordSpec); the counts every step.
   /// The input proposed by the agent and supervisor, before saturation and the filter.
   void proposal(std::int64_t k, const Eigen::Ref<const Eigen::VectorXd>& u);
   /// Step k at time t of an episode, before the environment steps: its true state and
@@ -77,6 +79,10 @@ class Recorder {
   std::vector<Eigen::Index> tracking_rows_;  ///< the errors with a reference
   double rmse_from_;                         ///< s within an episode
   int record_every_;
+  std::int64_t capacity_{0};
+  /// Steps between kept per-step rows: 1 full, `every` decimated, 0 summary (none kept).
+  std::int64_t stride_{1};
+  std::int64_t sysid_stride_{1};  ///< steps between kept identification rows (0: none)
   std::int64_t sysid_capacity_{0};
   std::size_t update_count_{0};
   std::int64_t rmse_steps_{0};

@@ -10,6 +10,7 @@
 
 #include "agent/lqt_task.hpp"
 #include "agent/q_learner.hpp"
+#include "experiment/record_spec.hpp"
 #include "plant/lti.hpp"
 #include "plant/mass_spring_damper.hpp"
 #include "plant/quadrotor.hpp"
@@ -214,6 +215,7 @@ struct StageSpec {
   SafetySpec safety;
   NewEntries initial_kernel{NewEntries::kIdentity};  ///< H0 = I or 0 (first stage, or no transfer)
   InitialPolicySpec initial_policy;  ///< a stated start; wins over the transferred kernel
+  RecordSpec record;  ///< what the result file keeps of the stage (`record:`)
   /// Steps per episode.
   std::int64_t steps() const { return static_cast<std::int64_t>(duration / dt + 0.5); }
 };

@@ -319,6 +319,8 @@ RunSummary read_file(const std::string& file_path) {
     summary.config_sha256 = read_string(root.get(), "/", "config_sha256");
   if (H5Aexists(root.get(), "data_sha256") > 0)
     summary.data_sha256 = read_string(root.get(), "/", "data_sha256");
+  if (H5Aexists(root.get(), "record_level") > 0)
+    summary.record_level = read_string(root.get(), "/", "record_level");
   const long long count = read_integer(root.get(), "/", "stage_count");
   if (count < 0) throw Hdf5Error(fmt::format("/: stage_count is {}, expected >= 0", count));
 
@@ -357,6 +359,9 @@ RunSummary read_file(const std::string& file_path) {
     optional_count("filter_suggest", &s.filter_suggest);
     optional_count("filter_backup", &s.filter_backup);
     optional_count("filter_last_resort", &s.filter_last_resort);
+    if (H5Aexists(g.get(), "record_level") > 0)
+      s.record_level = read_string(g.get(), where, "record_level");
+    optional_count("record_every", &s.record_every);
     summary.stages.push_back(std::move(s));
   }
   return summary;

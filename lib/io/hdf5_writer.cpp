@@ -168,10 +168,13 @@ void require(bool ok, const std::string& path, const std::string& rule) {
 void validate_stage(const StageRecord& s, std::size_t i, const std::string& path) {
   const std::string at = fmt::format("stages[{}]", i);
   require(s.steps >= 0, path, fmt::format("{}.steps is {}, expected >= 0", at, s.steps));
+  require(s.record.level != experiment::RecordLevel::kDecimated || s.record.every >= 1, path,
+          fmt::format("{}.record.every is {}, expected >= 1", at, s.record.every));
+  const std::int64_t rows = s.record.rows(s.steps);
   const auto vector_ok = [&](const char* name, Eigen::Index size) {
-    require(
-        size >= s.steps, path,
-        fmt::format("{}.{} has {} entries, expected at least steps = {}", at, name, size, s.steps));
+    require(size >= rows, path,
+            fmt::format("{}.{} has {} entries, expected at least the {} recorded rows", at, name,
+                        size, rows));
   };
   vector_ok("t", s.t.size());
   vector_ok("episode", s.episode.size());
@@ -180,15 +183,19 @@ void validate_stage(const StageRecord& s, std::size_t i, const std::string& path
     vector_ok("safety_mode", static_cast<Eigen::Index>(s.safety_mode.size()));
   // A series without columns (p = 0, say) may be left unallocated.
   const auto series_ok = [&](const char* name, const RowMatrix& m) {
-    require(m.cols() == 0 || m.rows() >= s.steps, path,
-            fmt::format("{}.{} has {} rows, expected at least steps = {}", at, name, m.rows(),
-                        s.steps));
+    require(m.cols() == 0 || m.rows() >= rows, path,
+            fmt::format("{}.{} has {} rows, expected at least the {} recorded rows", at, name,
+                        m.rows(), rows));
   };
   series_ok("x", s.x);
   series_ok("x_meas", s.x_meas);
   series_ok("r", s.r);
   series_ok("u", s.u);
   series_ok("u_agent", s.u_agent);
+  require(s.history.status.size() == s.history.t.size() &&
+              s.history.gain_error.size() == s.history.t.size(),
+          path, fmt::format("{}.history has columns of {}, {} and {} entries, expected equal", at,
+                            s.history.t.size(), s.history.status.size(), s.history.gain_error.size()));
   for (std::size_t k = 1; k < s.updates.size(); ++k) {
     const auto& first = s.updates.front();
     const auto& u = s.updates[k];
@@ -312,7 +319,24 @@ constexpr const char* kCostDefinition =
 
 // ---------------------------------------------------------------------------------------------
 
+/// The summary level's history: kernel/{t,status,gain_error}, written from the record's columns.
+void write_update_history(const Writer& w, const Group& stage, const StageRecord& s) {
+  const Group g = w.group(stage, "kernel");
+  const auto& h = s.history;
+  const auto U = static_cast<hsize_t>(h.t.size());
+  w.dataset(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, h.t.data());
+  w.dataset(g, "status", H5T_STD_I32LE, H5T_NATIVE_INT32, {U}, h.status.data());
+  w.dataset(g, "gain_error", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, h.gain_error.data());
+  w.attr(open_dataset(g, "t"), "units", std::string("s"));
+  const Group d = open_dataset(g, "status");
+  w.attr(d, "legend", status_legend());
+  w.attr(d, "description",
+         std::string("agent::UpdateStatus, legend[status]: 1 accepted (kernel updated); "
+                     "any other value rejected, kernel kept"));
+}
+
 void write_kernel_updates(const Writer& w, const Group& stage, const StageRecord& s) {
+  if (!s.record.per_update_matrices()) return write_update_history(w, stage, s);
   const Group g = w.group(stage, "kernel");
   const std::size_t count = s.updates.size();
   const auto U = static_cast<hsize_t>(count);
@@ -332,7 +356,8 @@ void write_kernel_updates(const Writer& w, const Group& stage, const StageRecord
 
   std::vector<double> t(count), condition(count), gain_error(count), radius(count);
   std::vector<std::int32_t> status(count), rank(count);
-  std::vector<double> H(count * h_rows * h_cols), K(count * k_rows * k_cols);
+  const std::size_t kept = s.record.per_update_matrices() ? count : 0;
+  std::vector<double> H(kept * h_rows * h_cols), K(kept * k_rows * k_cols);
   for (std::size_t k = 0; k < count; ++k) {
     const auto& u = s.updates[k];
     t[k] = u.t;
@@ -341,14 +366,18 @@ void write_kernel_updates(const Writer& w, const Group& stage, const StageRecord
     condition[k] = u.condition;
     gain_error[k] = u.gain_error;
     radius[k] = u.closed_loop_radius;
+    if (k >= kept) continue;
     Eigen::Map<RowMatrix>(H.data() + k * h_rows * h_cols, h_rows, h_cols) = u.H;
     Eigen::Map<RowMatrix>(K.data() + k * k_rows * k_cols, k_rows, k_cols) = u.K;
   }
+  const bool matrices = s.record.per_update_matrices();
   w.dataset(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, t.data());
-  w.dataset(g, "H", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
-            {U, static_cast<hsize_t>(h_rows), static_cast<hsize_t>(h_cols)}, H.data());
-  w.dataset(g, "K", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
-            {U, static_cast<hsize_t>(k_rows), static_cast<hsize_t>(k_cols)}, K.data());
+  if (matrices) {
+    w.dataset(g, "H", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+              {U, static_cast<hsize_t>(h_rows), static_cast<hsize_t>(h_cols)}, H.data());
+    w.dataset(g, "K", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+              {U, static_cast<hsize_t>(k_rows), static_cast<hsize_t>(k_cols)}, K.data());
+  }
   w.dataset(g, "status", H5T_STD_I32LE, H5T_NATIVE_INT32, {U}, status.data());
   w.dataset(g, "condition", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, condition.data());
   w.dataset(g, "rank", H5T_STD_I32LE, H5T_NATIVE_INT32, {U}, rank.data());
@@ -356,14 +385,14 @@ void write_kernel_updates(const Writer& w, const Group& stage, const StageRecord
   w.dataset(g, "closed_loop_radius", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, radius.data());
 
   w.attr(open_dataset(g, "t"), "units", std::string("s"));
-  {
+  if (matrices) {
     const Group d = open_dataset(g, "H");
     w.attr(d, "rows", s.kernel_names);
     w.attr(d, "columns", s.kernel_names);
     w.attr(d, "description",
            std::string("kernel H after each attempt, Q(Z) = Z'H Z, Z = [x; r; u_a]"));
   }
-  {
+  if (matrices) {
     const Group d = open_dataset(g, "K");
     std::vector<std::string> columns = s.state_names;
     columns.insert(columns.end(), s.reference_names.begin(), s.reference_names.end());
@@ -380,6 +409,9 @@ void write_kernel_updates(const Writer& w, const Group& stage, const StageRecord
   }
 }
 
+void write_safety_series(const Writer& w, const Group& safety, const StageRecord& s,
+                         std::int64_t rows);
+
 void write_stage(const Writer& w, const Group& stages, std::size_t i, const StageRecord& s) {
   const Group g = w.group(stages, std::to_string(i));
   w.attr(g, "name", s.name);
@@ -393,6 +425,8 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
   w.attr(g, "dt", s.dt);
   w.attr(g, "seed", s.seed);
   w.attr(g, "steps", s.steps);
+  w.attr(g, "record_level", std::string(experiment::to_string(s.record.level)));
+  w.attr(g, "record_every", s.record.every);
 
   const experiment::StageMetrics& m = s.metrics;
   w.attr(g, "stabilising", m.stabilising);
@@ -424,22 +458,27 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
   w.attr(g, "diverged", m.diverged);
   w.attr(g, "note", m.note);
 
-  const auto N = static_cast<hsize_t>(s.steps);
-  w.dataset(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N}, s.t.data());
-  w.dataset(g, "episode", H5T_STD_I32LE, H5T_NATIVE_INT, {N}, s.episode.data());
-  w.series(g, "x", s.x, s.steps);
-  w.series(g, "x_meas", s.x_meas, s.steps);
-  w.series(g, "r", s.r, s.steps);
-  w.series(g, "u", s.u, s.steps);
-  w.series(g, "u_agent", s.u_agent, s.steps);
-  w.dataset(g, "cost", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N}, s.cost.data());
-  w.attr(open_dataset(g, "t"), "units", std::string("s"));
-  describe_series(w, g, "x", s.state_names, state_units(s));
-  describe_series(w, g, "x_meas", s.state_names, state_units(s));
-  describe_series(w, g, "r", s.reference_names, reference_units(s));
-  describe_series(w, g, "u", s.input_names, input_units(s.input_names));
-  describe_series(w, g, "u_agent", s.input_names, input_units(s.input_names));
-  w.attr(open_dataset(g, "cost"), "definition", std::string(kCostDefinition));
+  // The per-step series: every step (full), every `every`-th (decimated) or none (summary).
+  const bool series = s.record.level != experiment::RecordLevel::kSummary;
+  const std::int64_t rows = s.record.rows(s.steps);
+  const auto N = static_cast<hsize_t>(rows);
+  if (series) {
+    w.dataset(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N}, s.t.data());
+    w.dataset(g, "episode", H5T_STD_I32LE, H5T_NATIVE_INT, {N}, s.episode.data());
+    w.series(g, "x", s.x, rows);
+    w.series(g, "x_meas", s.x_meas, rows);
+    w.series(g, "r", s.r, rows);
+    w.series(g, "u", s.u, rows);
+    w.series(g, "u_agent", s.u_agent, rows);
+    w.dataset(g, "cost", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N}, s.cost.data());
+    w.attr(open_dataset(g, "t"), "units", std::string("s"));
+    describe_series(w, g, "x", s.state_names, state_units(s));
+    describe_series(w, g, "x_meas", s.state_names, state_units(s));
+    describe_series(w, g, "r", s.reference_names, reference_units(s));
+    describe_series(w, g, "u", s.input_names, input_units(s.input_names));
+    describe_series(w, g, "u_agent", s.input_names, input_units(s.input_names));
+    w.attr(open_dataset(g, "cost"), "definition", std::string(kCostDefinition));
+  }
 
   write_kernel_updates(w, g, s);
   w.matrix(g, "initial_H", s.initial_H);
@@ -474,35 +513,61 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
   }
   {
     const Group safety = w.group(g, "safety");
-    const std::vector<std::int8_t> inactive(s.safety_mode.empty() ? N : 0, std::int8_t{-1});
-    const std::int8_t* mode = s.safety_mode.empty() ? inactive.data() : s.safety_mode.data();
-    w.dataset(safety, "mode", H5T_STD_I8LE, H5T_NATIVE_INT8, {N}, mode);
     w.attr(safety, "restricted_names", s.restricted_names);
-    const auto r = static_cast<hsize_t>(s.restricted_names.size());
-    const bool have = s.sss_lower.rows() >= s.steps && s.sss_lower.cols() == static_cast<Eigen::Index>(r);
-    w.dataset(safety, "sss_lower", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N, have ? r : 0}, have ? s.sss_lower.data() : nullptr);
-    w.dataset(safety, "sss_upper", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N, have ? r : 0}, have ? s.sss_upper.data() : nullptr);
-    const bool steps_ok = s.backup_steps_left.size() >= static_cast<std::size_t>(s.steps);
-    const std::vector<std::int32_t> none(steps_ok ? 0 : N, 0);
-    w.dataset(safety, "backup_steps_left", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.backup_steps_left.data() : none.data());
-    w.dataset(safety, "candidates_tried", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.candidates_tried.data() : none.data());
-    w.dataset(safety, "backup_index", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.backup_index.data() : none.data());
-    const bool source_ok = s.backup_source.size() >= static_cast<std::size_t>(s.steps);
-    const std::vector<std::int8_t> no_source(source_ok ? 0 : N, std::int8_t{0});
-    w.dataset(safety, "backup_source", H5T_STD_I8LE, H5T_NATIVE_INT8, {N},
-              source_ok ? s.backup_source.data() : no_source.data());
     w.attr(safety, "backup_source_names",
            std::vector<std::string>{"none", "agent_gain", "stored", "perturbed", "random", "model_gain", "held_policy"});
+    if (series) write_safety_series(w, safety, s, rows);
   }
   {
     const Group sysid = w.group(g, "sysid");
     const auto S = static_cast<hsize_t>(s.sysid_rows);
     const auto P = static_cast<hsize_t>(s.sysid_names.size());
     w.attr(sysid, "parameter_names", s.sysid_names);
-    w.dataset(sysid, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S}, s.sysid_t.data());
-    w.dataset(sysid, "estimate", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S, P}, s.sysid_estimate.data());
-    w.dataset(sysid, "bound", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S, P}, s.sysid_bound.data());
-    w.dataset(sysid, "coverage", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S}, s.sysid_coverage.data());
+    if (series) {
+      w.dataset(sysid, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S}, s.sysid_t.data());
+      w.dataset(sysid, "estimate", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S, P}, s.sysid_estimate.data());
+      w.dataset(sysid, "bound", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S, P}, s.sysid_bound.data());
+      w.dataset(sysid, "coverage", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S}, s.sysid_coverage.data());
+    }
+    if (s.record.level != experiment::RecordLevel::kFull && s.final_model.valid) {
+      // The identifier's last model, in the layout of estimate/bound's rows (full files have
+      // the layout of scl before record levels, without these).
+      std::vector<double> estimate, bound;
+      const sysid::UncertainModel& fm = s.final_model;
+      for (const Eigen::MatrixXd* M : {&fm.A, &fm.B, &fm.F})
+        for (Eigen::Index i = 0; i < M->rows(); ++i)
+          for (Eigen::Index j = 0; j < M->cols(); ++j) estimate.push_back((*M)(i, j));
+      for (const Eigen::MatrixXd* M : {&fm.dA, &fm.dB, &fm.dF})
+        for (Eigen::Index i = 0; i < M->rows(); ++i)
+          for (Eigen::Index j = 0; j < M->cols(); ++j) bound.push_back((*M)(i, j));
+      w.dataset(sysid, "final_estimate", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+                {static_cast<hsize_t>(estimate.size())}, estimate.data());
+      w.dataset(sysid, "final_bound", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+                {static_cast<hsize_t>(bound.size())}, bound.data());
+    }
+  }
+}
+
+void write_safety_series(const Writer& w, const Group& safety, const StageRecord& s,
+                         std::int64_t rows) {
+  const auto N = static_cast<hsize_t>(rows);
+  {
+    const std::vector<std::int8_t> inactive(s.safety_mode.empty() ? N : 0, std::int8_t{-1});
+    const std::int8_t* mode = s.safety_mode.empty() ? inactive.data() : s.safety_mode.data();
+    w.dataset(safety, "mode", H5T_STD_I8LE, H5T_NATIVE_INT8, {N}, mode);
+    const auto r = static_cast<hsize_t>(s.restricted_names.size());
+    const bool have = s.sss_lower.rows() >= rows && s.sss_lower.cols() == static_cast<Eigen::Index>(r);
+    w.dataset(safety, "sss_lower", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N, have ? r : 0}, have ? s.sss_lower.data() : nullptr);
+    w.dataset(safety, "sss_upper", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N, have ? r : 0}, have ? s.sss_upper.data() : nullptr);
+    const bool steps_ok = s.backup_steps_left.size() >= static_cast<std::size_t>(rows);
+    const std::vector<std::int32_t> none(steps_ok ? 0 : N, 0);
+    w.dataset(safety, "backup_steps_left", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.backup_steps_left.data() : none.data());
+    w.dataset(safety, "candidates_tried", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.candidates_tried.data() : none.data());
+    w.dataset(safety, "backup_index", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.backup_index.data() : none.data());
+    const bool source_ok = s.backup_source.size() >= static_cast<std::size_t>(rows);
+    const std::vector<std::int8_t> no_source(source_ok ? 0 : N, std::int8_t{0});
+    w.dataset(safety, "backup_source", H5T_STD_I8LE, H5T_NATIVE_INT8, {N},
+              source_ok ? s.backup_source.data() : no_source.data());
   }
 }
 
@@ -517,12 +582,13 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
 std::size_t data_bytes(const RunRecord& run) {
   std::size_t bytes = 0;
   for (const StageRecord& s : run.stages) {
-    const auto rows = static_cast<std::size_t>(std::max<std::int64_t>(s.steps, 0));
+    const auto rows = static_cast<std::size_t>(std::max<std::int64_t>(s.record.rows(s.steps), 0));
     const auto cols = static_cast<std::size_t>(s.x.cols() + s.x_meas.cols() + s.r.cols() +
                                                s.u.cols() + s.u_agent.cols() +
                                                s.sss_lower.cols() + s.sss_upper.cols());
     bytes += rows * (8 * (cols + 2) + 4 * 4 + 1);
     for (const auto& u : s.updates) bytes += 8 * static_cast<std::size_t>(u.H.size() + u.K.size() + 8);
+    bytes += 20 * s.history.t.size();
     bytes += 8 * static_cast<std::size_t>(s.sysid_rows) *
              (2 * static_cast<std::size_t>(s.sysid_estimate.cols()) + 2);
   }
@@ -567,6 +633,11 @@ std::vector<unsigned char> build_file(const RunRecord& run, const std::string& n
     w.attr(root, "config_name", run.config_name);
     w.attr(root, "complete", run.complete);
     w.attr(root, "stage_count", static_cast<int>(run.stages.size()));
+    // The stages' record level when they share one, else "mixed" (each stage says its own).
+    std::string level = run.stages.empty() ? "full" : experiment::to_string(run.stages[0].record.level);
+    for (const StageRecord& st : run.stages)
+      if (st.record != run.stages[0].record) level = "mixed";
+    w.attr(root, "record_level", level);
     const Group stages = w.group(root, "stages");
     for (std::size_t i = 0; i < run.stages.size(); ++i) write_stage(w, stages, i, run.stages[i]);
     // Provenance and integrity (read_summary, verify_result): what made the run, and a digest

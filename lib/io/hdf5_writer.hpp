@@ -19,11 +19,13 @@ namespace scl::io {
 /// untouched); libhdf5 never sees the I/O error, which 1.10 cannot recover from (see the .cpp).
 ///
 /// Layout. Root attributes: `scl_version`, `seed` (uint64), `config` (resolved YAML),
-/// `config_name`, `complete` (int 0/1), `stage_count` (int), `config_sha256` (SHA-256 of `config`,
+/// `config_name`, `complete` (int 0/1), `stage_count` (int), `record_level` (the stages' common
+/// level or "mixed"), `config_sha256` (SHA-256 of `config`,
 /// hex) and `data_sha256` (SHA-256 over every dataset's path, shape and bytes; verify_result). Group `/stages/<i>` with attributes
 /// `name`, the name lists (`state_names`, `input_names`, `reference_names`, `agent_input_names`,
 /// `kernel_names`, `tracking_names`, `supervisor_input_names`; variable-length string arrays),
-/// `dt`, `seed` (uint64), `steps` (int64) and the StageMetrics fields (bools as int 0/1, counts as
+/// `dt`, `seed` (uint64), `steps` (int64), `record_level` ("full", "decimated", "summary"),
+/// `record_every` (int64) and the StageMetrics fields (bools as int 0/1, counts as
 /// int64, `note` as string); datasets `t`, `episode`, `x`, `x_meas`, `r`, `u`, `u_agent`, `cost`,
 /// `safety/mode` (first `steps` rows), `kernel/{t,H,K,status,condition,gain_error,
 /// closed_loop_radius}` (one entry per update), `initial_H`, `final_H`, `final_K`, `optimum/{K,H}`
@@ -32,6 +34,12 @@ namespace scl::io {
 /// `safety/{sss_lower,sss_upper}`. Matrices are stored row-major as written on paper. Datasets are
 /// contiguous and uncompressed; object timestamps are off, so the same record gives a
 /// byte-identical file.
+///
+/// Record levels (StageRecord::record): at `decimated` the per-step datasets have
+/// record.rows(steps) rows (row j is step j · every); at `summary` the per-step datasets
+/// (`t` … `cost`, `safety/{mode,sss_*,backup_*,candidates_tried}`, `sysid/{t,estimate,bound,
+/// coverage}`) are absent and `kernel/` holds only `t`, `status`, `gain_error`. Both add `sysid/{final_estimate,final_bound}` (the
+/// identifier's last model) when there is one. Full files have the layout above unchanged.
 ///
 /// An empty `safety_mode` is written as `steps` entries of -1 (no safety filter).
 /// Thread-safe: calls from several threads (to different paths) are serialised inside lib/io.
@@ -70,6 +78,10 @@ struct StageSummary {
   long long filter_suggest{0};
   long long filter_backup{0};
   long long filter_last_resort{0};
+  /// What the file keeps of the stage (experiment::RecordSpec); "full" and 1 in files written
+  /// before record levels.
+  std::string record_level{"full"};
+  long long record_every{1};
 };
 
 /// What read_summary returns; `complete` is false for an interrupted run.
@@ -79,6 +91,7 @@ struct RunSummary {
   bool complete{false};
   std::string config_sha256;  ///< SHA-256 of the resolved config (`config`); "" in older files
   std::string data_sha256;    ///< digest of every dataset (see verify_result); "" in older files
+  std::string record_level{"full"};  ///< the stages' common level, or "mixed"
   std::vector<StageSummary> stages;
 };
 

@@ -85,6 +85,10 @@ class Stage:
         self.tracking_names = _names(at.get("tracking_names"))
         self.supervisor_input_names = _names(at.get("supervisor_input_names"))
         self.dt = float(_scalar(at.get("dt"), float("nan")))
+        # What the file keeps of the stage (docs/config-reference.md, `record`); files written
+        # before record levels are full.
+        self.record_level = _text(at.get("record_level", "full"))
+        self.record_every = int(_scalar(at.get("record_every"), 1))
         self.note = _text(at.get("note", ""))
         self.transfer_note = ""
         if "transfer" in g:
@@ -118,6 +122,9 @@ class Stage:
         self.sysid_t = _dataset(g, "sysid/t", 1)
         self.sysid_estimate = _dataset(g, "sysid/estimate", 3)
         self.sysid_bound = _dataset(g, "sysid/bound", 3)
+        # The identifier's last model (decimated and summary files), [vec(A) vec(B) vec(F)].
+        self.sysid_final_estimate = _dataset(g, "sysid/final_estimate", 1)
+        self.sysid_final_bound = _dataset(g, "sysid/final_bound", 1)
         # Units stored on the datasets (attribute `units`, one per column) by scl >= 0.1 with
         # self-describing files; older files get them from the names (units.py).
         self._stored_units = {}
@@ -168,6 +175,24 @@ class Stage:
 
     def has_time_series(self):
         return self.time is not None and len(self.time) > 0
+
+    @property
+    def step_of_row(self):
+        """Step index of each row of the per-step series: 0, 1, … (full), 0, N, 2N, …
+        (decimated every N), or None (summary: no per-step series)."""
+        if self.record_level == "summary":
+            return None
+        rows = 0 if self.t is None else len(self.t)
+        return np.arange(rows, dtype=np.int64) * (self.record_every if self.record_level ==
+                                                  "decimated" else 1)
+
+    def require_series(self, what):
+        """Raises ValueError if this stage's file keeps no per-step series (summary level)."""
+        if self.record_level == "summary":
+            raise ValueError(
+                "stage %d (%s) was recorded at the summary level: it has no per-step series (%s); "
+                "rerun the seed with `scl run --record full` (or decimated:N) for them"
+                % (self.index, self.name, what))
 
     # --- signals -------------------------------------------------------------------------------
     def tracking_pairs(self):
@@ -249,6 +274,7 @@ class Stage:
         signal; `df.attrs["units"]` maps columns to units."""
         import pandas as pd
 
+        self.require_series(key)
         a = getattr(self, key)
         cols = self.columns(key)
         if a is None:
@@ -290,6 +316,7 @@ class Stage:
         u, u_agent ("<name> (agent)"), cost, safety_mode."""
         import pandas as pd
 
+        self.require_series("signals")
         parts = [self.states, self.measured_states.add_suffix(" (meas)"), self.references,
                  self.inputs, self.agent_inputs.add_suffix(" (agent)")]
         df = pd.concat(parts, axis=1)
@@ -307,8 +334,9 @@ class Stage:
     @property
     def kernel(self):
         """One row per attempted kernel update: t, status (int), status_name, accepted,
-        condition, gain_error, closed_loop_radius. The matrices are `kernel_H`, `kernel_K`
-        (U x d x d, U x m_a x (n+p)) in the same order."""
+        condition, gain_error, closed_loop_radius (at every record level). The matrices are
+        `kernel_H`, `kernel_K` (U x d x d, U x m_a x (n+p)) in the same order; None at the
+        summary level."""
         import pandas as pd
 
         n = self.n_updates

@@ -29,7 +29,8 @@ def read_summary(path):
 
 # Per-stage attributes of the result files joined into load_sweep's table (when present).
 _RUN_COLUMNS = ("name", "dt", "steps", "closed_loop_radius", "updates_accepted",
-                "updates_rejected", "optimum_ok", "diverged", "note")
+                "updates_rejected", "optimum_ok", "diverged", "note", "record_level",
+                "record_every")
 
 
 def load_sweep(directory, runs=True):
@@ -37,7 +38,8 @@ def load_sweep(directory, runs=True):
     (seed, stage). With `runs`, each row is joined with its run file `<config>-seed<N>.h5` in the
     same directory: `file`, `scl_version`, `complete`, and the stage attributes `stage_name`,
     `dt`, `steps`, `closed_loop_radius`, `updates_accepted`, `updates_rejected`, `optimum_ok`,
-    `diverged` (when summary.csv lacks it) and `note`; NaN where a file is missing (a sweep whose
+    `diverged` (when summary.csv lacks it), `note`, `record_level` and `record_every` (what the
+    file keeps; absent in files written before record levels); NaN where a file is missing (a sweep whose
     run files were deleted keeps its summary)."""
     import pandas as pd
 
@@ -87,7 +89,7 @@ def _stage_rows(file, config, seed, _text, _scalar):
                     if c in at:
                         v = at[c]
                         row["stage_name" if c == "name" else c] = (
-                            _text(v) if c in ("name", "note") else _scalar(v))
+                            _text(v) if c in ("name", "note", "record_level") else _scalar(v))
                 rows.append(row)
             return rows
     except OSError:

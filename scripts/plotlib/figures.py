@@ -457,7 +457,7 @@ def plot_kernel(run, stage, bounds, path):
     H = stage.kernel_H
     fig = new_figure(stage_title(run, stage, "kernel diagonal and gain error over the updates"))
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    if U == 0 or H is None or H.shape[0] != U:
+    if U == 0 or ((H is None or H.shape[0] != U) and stage.record_level != "summary"):
         for ax in (ax1, ax2):
             note_box(ax, "no kernel update attempted in this stage")
             ax.set_xticks([])
@@ -466,6 +466,12 @@ def plot_kernel(run, stage, bounds, path):
         return save(fig, path)
     status = stage.kernel_status.astype(int)
     idx = np.arange(1, U + 1)
+    if H is None or H.shape[0] != U:  # summary level: the update history without H
+        note_box(ax1, "summary level: no per-update kernel H in this file\n"
+                 "(record: full or decimated keeps it)")
+        ax1.set_yticks([])
+        _plot_gain_error_axis(ax2, stage, idx, U, status)
+        return save(fig, path)
     d = H.shape[1]
     names = (stage.kernel_names + ["z%d" % k for k in range(d)])[:d]
     diag = np.einsum("kii->ki", H)
@@ -506,6 +512,11 @@ def plot_kernel(run, stage, bounds, path):
     ax1.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), ncol=1 if d <= 12 else 2,
                fontsize=8, title="Z entry", title_fontsize=8)
 
+    _plot_gain_error_axis(ax2, stage, idx, U, status)
+    return save(fig, path)
+
+
+def _plot_gain_error_axis(ax2, stage, idx, U, status):
     ge = _safe_log_values(stage.kernel_gain_error) if stage.kernel_gain_error is not None else None
     if ge is not None and len(ge) == U and np.isfinite(ge).any():
         ax2.plot(idx, ge, color="tab:blue", lw=1.0, alpha=0.6)
@@ -525,7 +536,6 @@ def plot_kernel(run, stage, bounds, path):
     ax2.set_xlabel("kernel update")
     ax2.set_title("relative gain error", fontsize=10)
     ax2.xaxis.get_major_locator().set_params(integer=True)
-    return save(fig, path)
 
 
 # --- (e) closed-loop radius ---------------------------------------------------------------------
@@ -547,7 +557,9 @@ def plot_radius(run, stage, bounds, path):
     fig = new_figure(stage_title(run, stage, "closed-loop spectral radius over the updates"))
     ax = fig.add_subplot(1, 1, 1)
     if U == 0 or stage.kernel_radius is None or len(stage.kernel_radius) != U:
-        note_box(ax, "no kernel update attempted in this stage")
+        note_box(ax, "summary level: no per-update radius in this file (record: full or "
+                 "decimated keeps it)" if U > 0 and stage.record_level == "summary" else
+                 "no kernel update attempted in this stage")
         ax.set_xticks([])
         ax.set_yticks([])
         ax.set_xlabel("kernel update")
@@ -784,9 +796,14 @@ def plot_run_radius(run, path):
 # --- registry -----------------------------------------------------------------------------------
 def stage_figures(stage):
     """[(key, caption, function)] for a stage; the file is stage<i>-<key>.png."""
+    figs = []
+    if stage.record_level == "summary":  # no per-step series: the per-update and final figures
+        figs.append(("kernel", "relative gain error over the updates (summary level: no "
+                     "per-update kernel H)", plot_kernel))
+        figs.append(("gain", "final policy gain and the DARE optimum", plot_gain))
+        return figs
     quad = is_quadrotor(stage.state_names)
     rotors = stage.input_names and all(n.startswith("Omega") for n in stage.input_names)
-    figs = []
     if quad:
         figs.append(("attitude", "attitude angles [deg] with their references (FSS red, SSS "
                      "green where present)",

@@ -105,6 +105,13 @@ def write_index(run, out, produced, prefix):
             body.append(H.table(["tracking error (state-reference)", "RMSE"],
                                 [[n, H.fmt(float(v), "%.4g")] for n, v in
                                  zip(s.tracking_names, per)], left=(0,)))
+        if s.record_level == "summary":
+            body.append("<p>Recorded at the summary level: no per-step series, so the state, "
+                        "input, safety and identification figures are left out (rerun the seed "
+                        "with <code>scl run --record full</code> for them).</p>")
+        elif s.record_level == "decimated":
+            body.append("<p>Recorded decimated: the per-step figures show every %d-th step.</p>"
+                        % s.record_every)
         if s.note or s.transfer_note:
             body.append("<p>%s</p>" % H.esc("; ".join(x for x in (s.note, s.transfer_note) if x)))
         body += [H.figure(f, c) for f, c in figs]

@@ -243,6 +243,48 @@ TEST_CASE("sweep: one file per run, summary.csv, same results for --jobs 1 and 2
   }
 }
 
+TEST_CASE("--record: run full by default, sweep summary by default, bad values exit 2", "[apps]") {
+  const auto dir = temp_dir("record");
+  const std::string cfg = kSource + "/configs/msd/flat_offline.yaml";
+  const auto level = [&](const fs::path& f) {
+    return shell("/usr/bin/python3 -c \"import h5py,sys; f=h5py.File(sys.argv[1]); "
+                 "print(f.attrs['record_level'], f['stages/0'].attrs['record_every'], "
+                 "'x' in f['stages/0'])\" " + f.string() + " > " + (dir / "level.txt").string()) == 0
+               ? read_file(dir / "level.txt")
+               : std::string("unreadable");
+  };
+  REQUIRE(run("run " + cfg + " -q --out " + (dir / "full.h5").string()).code == 0);
+  CHECK(level(dir / "full.h5") == "full 1 True\n");
+  REQUIRE(run("run " + cfg + " -q --record decimated:25 --out " + (dir / "dec.h5").string()).code == 0);
+  CHECK(level(dir / "dec.h5") == "decimated 25 True\n");
+  REQUIRE(run("run " + cfg + " -q --record summary --out " + (dir / "sum.h5").string()).code == 0);
+  CHECK(level(dir / "sum.h5") == "summary 1 False\n");
+  CHECK(fs::file_size(dir / "sum.h5") * 10 < fs::file_size(dir / "full.h5"));
+  REQUIRE(run("sweep " + cfg + " --runs 2 -q --out " + (dir / "sweep").string()).code == 0);
+  CHECK(level(dir / "sweep" / "flat_offline-seed1.h5") == "summary 1 False\n");
+  REQUIRE(run("sweep " + cfg + " --runs 1 -q --record full --out " + (dir / "sweepf").string()).code == 0);
+  CHECK(level(dir / "sweepf" / "flat_offline-seed1.h5") == "full 1 True\n");
+  // The summary level's metrics are the full level's (summary.csv without wall_seconds).
+  const auto seed1 = [&](const fs::path& csv) {  // header and seed 1's row (one stage)
+    const std::string text = strip_wall(read_file(csv));
+    return text.substr(0, text.find('\n', text.find('\n') + 1));
+  };
+  CHECK(seed1(dir / "sweep" / "summary.csv") == seed1(dir / "sweepf" / "summary.csv"));
+  CHECK(run("sweep --help").output.find("else summary") != std::string::npos);
+  for (const std::string bad : {"decimated", "decimated:0", "every_10", "sparse"}) {
+    INFO(bad);
+    const auto res = run("run " + cfg + " --record " + bad + " --out " + (dir / "bad.h5").string());
+    CHECK(res.code == 2);
+    CHECK(res.output.find("--record: expected full, summary or decimated:N") != std::string::npos);
+    CHECK_FALSE(fs::exists(dir / "bad.h5"));
+  }
+  const auto res = run("run " + cfg + " --set 'stages[0].record=every_10' --out " + (dir / "bad.h5").string());
+  CHECK(res.code == 2);
+  CHECK(res.output.find("stages[0].record: expected full, summary or {type: decimated, every: N}") !=
+        std::string::npos);
+  CHECK_FALSE(fs::exists(dir / "bad.h5"));
+}
+
 TEST_CASE("sharded sweeps merge to the unsharded summary; stats reads it", "[apps]") {
   const auto root = temp_dir("shards");
   const std::string cfg = kSource + "/configs/msd/flat_offline.yaml";

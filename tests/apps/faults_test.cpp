@@ -202,8 +202,9 @@ TEST_CASE("numerical faults are reported and the run ends cleanly", "[apps][faul
 // SIGXFSZ) and, as root where mount(2) is permitted, a 256 KiB tmpfs (ENOSPC).
 
 const std::string kOneMassConfig = kSource + "/configs/msd/one_mass.yaml";  // ~540 KB result
-// ~40 KB per result file.
-const std::vector<std::string> kSmallSweep = {"sweep", kOneMassConfig, "--set", "stages[0].duration=1"};
+// ~40 KB per result file (full level: the sweep's summary files would not fill the disk).
+const std::vector<std::string> kSmallSweep = {"sweep", kOneMassConfig, "--set", "stages[0].duration=1",
+                                              "--record", "full"};
 
 TEST_CASE("a full disk (file size limit) is an error, not a crash", "[apps][faults]") {
   const auto dir = temp_dir("fsize");

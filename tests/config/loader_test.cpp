@@ -949,3 +949,89 @@ TEST_CASE("every config in configs/ loads and its resolved form loads back to th
   }
   CHECK(count > 0);
 }
+
+TEST_CASE("record: levels per stage and in defaults, the commands' default, --record, round-trip") {
+  using scl::experiment::RecordLevel;
+  using scl::config::LoadOptions;
+  const RunSpec plain = load(kBase);
+  CHECK(plain.stages[0].record.level == RecordLevel::kFull);
+  CHECK(plain.resolved_yaml.find("    record:") == std::string::npos);  // full is left out
+  const RunSpec sum = load(with("    record: summary\n"));
+  CHECK(sum.stages[0].record.level == RecordLevel::kSummary);
+  const RunSpec dec = load(with("    record: {type: decimated, every: 10}\n"));
+  CHECK(dec.stages[0].record.level == RecordLevel::kDecimated);
+  CHECK(dec.stages[0].record.every == 10);
+  CHECK(load(with("    record: {type: full}\n")).stages[0].record.level == RecordLevel::kFull);
+  for (const RunSpec* s : {&sum, &dec}) {
+    const RunSpec back = load_string(s->resolved_yaml, "resolved.yaml");
+    CHECK(back.stages[0].record == s->stages[0].record);
+    CHECK(back.resolved_yaml == s->resolved_yaml);
+  }
+  // defaults, and a stage's own record over them (a scalar over a mapping and back).
+  const std::string two = R"(defaults:
+  record: {type: decimated, every: 5}
+  plant: {type: mass_spring_damper, masses: [{name: m1, m: 1, k: 1, c: 1}]}
+  task: {errors: [{state: m1.x}]}
+stages:
+  - {}
+  - {record: summary}
+  - {record: full}
+)";
+  const RunSpec d = load(two);
+  CHECK(d.stages[0].record.level == RecordLevel::kDecimated);
+  CHECK(d.stages[0].record.every == 5);
+  CHECK(d.stages[1].record.level == RecordLevel::kSummary);
+  CHECK(d.stages[2].record.level == RecordLevel::kFull);
+  // The command's default fills the stages without record:; --record sets every stage.
+  LoadOptions sweep;
+  sweep.unset_record.level = RecordLevel::kSummary;
+  const RunSpec s1 = load_string(kBase, "cfg/t.yaml", {}, sweep);
+  CHECK(s1.stages[0].record.level == RecordLevel::kSummary);
+  CHECK(s1.resolved_yaml.find("record: summary") != std::string::npos);
+  CHECK(load_string(with("    record: full\n"), "cfg/t.yaml", {}, sweep).stages[0].record.level ==
+        RecordLevel::kFull);
+  LoadOptions flag;
+  flag.record = scl::config::parse_record_option("decimated:3");
+  const RunSpec f = load_string(two, "cfg/t.yaml", {}, flag);
+  for (const auto& st : f.stages) {
+    CHECK(st.record.level == RecordLevel::kDecimated);
+    CHECK(st.record.every == 3);
+  }
+  CHECK(scl::config::parse_record_option("summary").level == RecordLevel::kSummary);
+  CHECK(scl::config::parse_record_option("full").level == RecordLevel::kFull);
+  for (const char* bad : {"", "decimated", "decimated:0", "decimated:x", "decimated:-2",
+                          "decimated:100000001", "every_10", "Summary"})
+    CHECK_THROWS_WITH(scl::config::parse_record_option(bad),
+                      Catch::Contains("--record: expected full, summary or decimated:N"));
+  // The recorded-number limit counts the rows a level keeps: 3 stages of 1e8 steps pass at the
+  // summary level and decimated every 10, not at full.
+  const std::string three = R"(defaults:
+  duration: 1e6
+  plant: {type: mass_spring_damper, masses: [{name: m1, m: 1, k: 1, c: 1}, {name: m2, m: 1, k: 1, c: 1}]}
+  reference: [{name: ref, amplitude: 0.1, frequency: 1, unit: rad/s}]
+  task: {errors: [{state: m2.x, reference: ref}]}
+stages: [{}, {}, {}]
+)";
+  CHECK_THAT(error_of(three), Catch::Matchers::Contains("the run records 4.8e+09 numbers"));
+  CHECK(error_of(three, {"defaults.record=summary"}).empty());
+  CHECK(error_of(three, {"defaults.record={type: decimated, every: 10}"}).empty());
+}
+
+TEST_CASE("rule: record forms") {
+  const std::string form =
+      "expected full, summary or {type: decimated, every: N} with an integer N from 1 to 1e8";
+  REQUIRE_REJECTS(with("    record: every_10\n"),
+                  "cfg/t.yaml:14:13: stages[0].record: " + form + ", got \"every_10\"");
+  REQUIRE_REJECTS(with("    record: decimated\n"), "stages[0].record: " + form);
+  REQUIRE_REJECTS(with("    record: [full]\n"), "stages[0].record: " + form);
+  REQUIRE_REJECTS(with("    record: {type: decimated}\n"),
+                  "stages[0].record.every: required key is missing (" + form + ")");
+  REQUIRE_REJECTS(with("    record: {type: decimated, every: 0}\n"),
+                  "stages[0].record.every: expected an integer in [1, 100000000], got 0");
+  REQUIRE_REJECTS(with("    record: {type: decimated, every: 2.5}\n"), "stages[0].record.every: expected an integer");
+  REQUIRE_REJECTS(with("    record: {type: summary, every: 2}\n"),
+                  "stages[0].record.every: every is only for type: decimated");
+  REQUIRE_REJECTS(with("    record: {type: sparse}\n"),
+                  "stages[0].record.type: expected one of full, decimated, summary, got \"sparse\"");
+  REQUIRE_REJECTS(with("    record: {type: summary, level: 2}\n"), "stages[0].record.level: unknown key");
+}

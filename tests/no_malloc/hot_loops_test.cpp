@@ -455,11 +455,22 @@ TEST_CASE("stage runner: the step loop with recording, for every config", "[no_m
   for (const fs::path& file : configs) cases.push_back({file, {}});
   cases.push_back({fs::path(SCL_SOURCE_DIR) / "configs/msd/safe_curriculum.yaml",
                    {"defaults.sysid.estimator=instrumental"}});
+  // Every record level (issue 25): the decimated and summary recorders skip rows, never
+  // allocate them.
+  scl::experiment::RecordSpec decimated, summary;
+  decimated.level = scl::experiment::RecordLevel::kDecimated;
+  decimated.every = 7;
+  summary.level = scl::experiment::RecordLevel::kSummary;
+  const scl::experiment::RecordSpec levels[] = {scl::experiment::RecordSpec{}, decimated, summary};
+  for (const scl::experiment::RecordSpec& level : levels)
   for (const auto& [file, sets] : cases) {
     scl::experiment::RunSpec spec = scl::config::load_file(file.string(), sets);
     // Short stages keep the test fast (also under the sanitizers), long enough for several
     // kernel updates, the first identified model and the safety filter's decisions.
-    for (auto& s : spec.stages) s.duration = std::min(s.duration, 12.0);
+    for (auto& s : spec.stages) {
+      s.duration = std::min(s.duration, 12.0);
+      s.record = level;
+    }
     scl_test::Window window;
     std::int64_t guarded_steps = 0, expected_steps = 0;
     int ended_open = 0;
@@ -499,7 +510,8 @@ TEST_CASE("stage runner: the step loop with recording, for every config", "[no_m
       expected_steps += rec.steps - (rec.metrics.diverged ? 2 : 1);
     };
     const scl::experiment::RunRecord record = scl::experiment::run(spec, "test", opts);
-    INFO(file.string() << (sets.empty() ? "" : " --set " + sets.front()));
+    INFO(file.string() << (sets.empty() ? "" : " --set " + sets.front()) << " record "
+                       << scl::experiment::to_string(level.level));
     CHECK(window.eigen == 0);
     CHECK(window.news == 0);
     CHECK(ended_open == 0);

@@ -31,6 +31,69 @@ def scl(*args):
     subprocess.run([SCL, "-q", *args], check=True, cwd=ROOT)
 
 
+class RecordLevels(unittest.TestCase):
+    """load_run on every record level (issue 25): decimated rows are the full file's every N-th,
+    a summary stage has no per-step series and says so, the metrics agree."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.mkdtemp(prefix="scl_results_levels.")
+        cls.paths = {}
+        for level in ("full", "decimated:5", "summary"):
+            cls.paths[level] = os.path.join(cls.tmp, level.replace(":", "") + ".h5")
+            scl("run", CURRICULUM, "--seed", "2", *SHORT, "--record", level, "--out",
+                cls.paths[level])
+
+    @classmethod
+    def tearDownClass(cls):
+        shutil.rmtree(cls.tmp, ignore_errors=True)
+
+    def test_levels(self):
+        full = sr.load_run(self.paths["full"])
+        dec = sr.load_run(self.paths["decimated:5"])
+        summ = sr.load_run(self.paths["summary"])
+        for i, st in enumerate(full.stages):
+            d, s = dec[i], summ[i]
+            self.assertEqual((st.record_level, st.record_every), ("full", 1))
+            self.assertEqual((d.record_level, d.record_every), ("decimated", 5))
+            self.assertEqual((s.record_level, s.record_every), ("summary", 1))
+            np.testing.assert_array_equal(d.step_of_row, np.arange(len(d.t)) * 5)
+            self.assertTrue(np.array_equal(d.states.to_numpy(), st.states.to_numpy()[::5]))
+            self.assertTrue(np.array_equal(d.time, st.time[::5]))
+            self.assertFalse(s.has_time_series())
+            self.assertIsNone(s.x)
+            self.assertIsNone(s.step_of_row)
+            with self.assertRaisesRegex(ValueError, "summary level"):
+                s.states  # noqa: B018
+            with self.assertRaisesRegex(ValueError, "summary level"):
+                s.signals  # noqa: B018
+            self.assertIsNone(s.kernel_H)
+            cols = ["t", "status", "status_name", "accepted", "gain_error"]
+            pd.testing.assert_frame_equal(s.kernel[cols], st.kernel[cols])
+            self.assertTrue(s.kernel["closed_loop_radius"].isna().all())
+            np.testing.assert_array_equal(s.final_K, st.final_K)
+            ms = {k: v for k, v in s.metrics.items() if k not in ("wall_seconds", "record_level",
+                                                                 "record_every")}
+            mf = {k: v for k, v in st.metrics.items() if k not in ("wall_seconds", "record_level",
+                                                                  "record_every")}
+            self.assertEqual(set(ms), set(mf))
+            for k in ms:
+                a, b = np.asarray(ms[k]), np.asarray(mf[k])
+                self.assertTrue(a.tobytes() == b.tobytes() or str(ms[k]) == str(mf[k]), k)
+
+    def test_plot_summary_file(self):
+        out = os.path.join(self.tmp, "plots")
+        res = subprocess.run(["/usr/bin/python3", os.path.join(ROOT, "scripts", "plot"),
+                              self.paths["summary"], "-o", out, "--quiet"],
+                             capture_output=True, text=True, env={**os.environ, "MPLBACKEND": "Agg"})
+        self.assertEqual(res.returncode, 0, res.stderr)
+        files = set(os.listdir(out))
+        self.assertIn("stage0-kernel.png", files)
+        self.assertNotIn("stage0-states.png", files)
+        with open(os.path.join(out, "index.html"), encoding="utf-8") as f:
+            self.assertIn("summary level", f.read())
+
+
 class LoadRun(unittest.TestCase):
     @classmethod
     def setUpClass(cls):

@@ -32,3 +32,12 @@ set_tests_properties(python_reader PROPERTIES TIMEOUT 120
 # cell that raises fails the test.
 add_test(NAME notebook COMMAND ${PROJECT_SOURCE_DIR}/tests/scripts/notebook_test.sh $<TARGET_FILE:scl>)
 set_tests_properties(notebook PROPERTIES TIMEOUT 180)
+
+# Record levels (issue 25, scripts/record-levels-check): every config under configs/ with seed 1
+# at --record full, decimated:10 and summary; decimated rows are the full file's every 10th and
+# the summary file's metrics and other datasets the full file's, bitwise. About 20 s on 2 cores.
+if(NOT SCL_SANITIZE)
+  add_test(NAME record_levels COMMAND ${PROJECT_SOURCE_DIR}/scripts/record-levels-check
+           --scl $<TARGET_FILE:scl> --jobs 2)
+  set_tests_properties(record_levels PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+endif()
