@@ -117,7 +117,7 @@ StageMemory estimate_stage_memory(const StageSpec& stage) {
 }
 
 std::uint64_t estimate_run_disk(const RunSpec& spec) {
-  std::uint64_t bytes = add(kDiskBytesPerStage, 2 * static_cast<std::uint64_t>(spec.resolved_yaml.size()));
+  std::uint64_t bytes = add(kDiskBytesPerFile, 2 * static_cast<std::uint64_t>(spec.resolved_yaml.size()));
   for (const StageSpec& s : spec.stages)
     bytes = add(bytes, add(kDiskBytesPerStage, estimate_stage_memory(s).disk));
   return bytes;

@@ -36,12 +36,14 @@ std::uint64_t estimate_run_memory(const RunSpec& spec);
 std::uint64_t estimate_run_memory_without_baseline(const RunSpec& spec);
 
 /// Metadata of a result file besides the datasets (groups, attributes, B-trees, the heap), per
-/// stage and per file; measured 20-40 KiB per stage.
-inline constexpr std::uint64_t kDiskBytesPerStage = std::uint64_t{64} << 10;
+/// stage and per file; measured 18-25 KiB per stage (msd/one_mass, msd/safe_curriculum,
+/// quadrotor/safe_curriculum_vi at the summary level).
+inline constexpr std::uint64_t kDiskBytesPerStage = std::uint64_t{32} << 10;
+inline constexpr std::uint64_t kDiskBytesPerFile = std::uint64_t{16} << 10;
 
 /// An upper estimate of the bytes of `spec`'s result file at its stages' record levels: every
 /// StageMemory::disk, the resolved config (twice: the attribute and its digest context) and
-/// kDiskBytesPerStage per stage and for the root.
+/// kDiskBytesPerStage per stage and kDiskBytesPerFile.
 std::uint64_t estimate_run_disk(const RunSpec& spec);
 
 /// "1.23 GiB", "512 MiB", "900 KiB".

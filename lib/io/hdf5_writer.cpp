@@ -171,10 +171,14 @@ void validate_stage(const StageRecord& s, std::size_t i, const std::string& path
   require(s.record.level != experiment::RecordLevel::kDecimated || s.record.every >= 1, path,
           fmt::format("{}.record.every is {}, expected >= 1", at, s.record.every));
   const std::int64_t rows = s.record.rows(s.steps);
+  const std::string want =
+      s.record.level == experiment::RecordLevel::kFull
+          ? fmt::format("steps = {}", s.steps)
+          : fmt::format("the {} rows that record level {} (every {}) keeps of steps = {}", rows,
+                        experiment::to_string(s.record.level), s.record.every, s.steps);
   const auto vector_ok = [&](const char* name, Eigen::Index size) {
     require(size >= rows, path,
-            fmt::format("{}.{} has {} entries, expected at least the {} recorded rows", at, name,
-                        size, rows));
+            fmt::format("{}.{} has {} entries, expected at least {}", at, name, size, want));
   };
   vector_ok("t", s.t.size());
   vector_ok("episode", s.episode.size());
@@ -184,8 +188,7 @@ void validate_stage(const StageRecord& s, std::size_t i, const std::string& path
   // A series without columns (p = 0, say) may be left unallocated.
   const auto series_ok = [&](const char* name, const RowMatrix& m) {
     require(m.cols() == 0 || m.rows() >= rows, path,
-            fmt::format("{}.{} has {} rows, expected at least the {} recorded rows", at, name,
-                        m.rows(), rows));
+            fmt::format("{}.{} has {} rows, expected at least {}", at, name, m.rows(), want));
   };
   series_ok("x", s.x);
   series_ok("x_meas", s.x_meas);

@@ -281,18 +281,22 @@ TEST_CASE("a full disk (a full tmpfs) is an error, not a crash", "[apps][faults]
     ~Unmount() { umount2(path.c_str(), MNT_DETACH); }
   } unmount{disk};
 
-  SECTION("scl run: exit 1, the file named, nothing left on the disk") {
+  // The disk estimate (issue 25) refuses what would not fit before any work; the failure of a
+  // write that runs out of space anyway (another process filling the disk meanwhile) is the
+  // RLIMIT_FSIZE test's path, which statvfs does not see.
+  SECTION("scl run: refused before any work (exit 2), the estimate named, nothing on the disk") {
     const auto out = disk / "r.h5";
     const int code = spawn({"run", kOneMassConfig, "--out", out.string()}, dir / "log");
     const std::string log = read(dir / "log");
     INFO(log);
-    CHECK(code == 1);
-    CHECK(log.find("scl: run failed: " + out.string() + ": cannot write result") != std::string::npos);
-    CHECK(log.find("No space left on device") != std::string::npos);
+    CHECK(code == 2);
+    CHECK(log.find(out.string() + ": the run needs an estimated") != std::string::npos);
+    CHECK(log.find("of disk") != std::string::npos);
+    CHECK(log.find("free on " + disk.string()) != std::string::npos);
     CHECK(entries(disk).empty());
   }
 
-  SECTION("scl sweep that fills the disk: complete files for the runs written, the rest failed") {
+  SECTION("scl sweep that would fill the disk: refused before any work, no result file") {
     const auto out = disk / "sweep";
     auto args = kSmallSweep;
     for (const char* a : {"--runs", "10", "--jobs", "1", "--out"}) args.push_back(a);
@@ -300,36 +304,31 @@ TEST_CASE("a full disk (a full tmpfs) is an error, not a crash", "[apps][faults]
     const int code = spawn(args, dir / "log");
     const std::string log = read(dir / "log");
     INFO(log);
-    CHECK(code == 1);
-    CHECK(log.find("No space left on device") != std::string::npos);
+    CHECK(code == 2);
+    CHECK(log.find("the 10 runs needs an estimated") != std::string::npos);
     CHECK_FALSE(has_temporary(out));
-    std::set<std::string> written;
-    for (const auto& name : entries(out)) {
-      if (name == "summary.csv") continue;
-      REQUIRE(name.rfind("one_mass-seed", 0) == 0);
-      written.insert(name.substr(13, name.size() - 13 - 3));
-      INFO(name);
-      CHECK(h5attr(out / name, "f.attrs['complete'] == 1 and f['stages/0/x'].shape[0] == 100") == 0);
-    }
-    CHECK(written.size() >= 1);
-    CHECK(written.size() < 10);
-    int failed = 0;
-    for (std::size_t pos = 0; (pos = log.find("failed: ", pos)) != std::string::npos; ++pos) ++failed;
-    if (fs::exists(out / "summary.csv")) {
-      CHECK(summary_seeds(out / "summary.csv") == written);  // the failed runs are left out
-      CHECK(failed == 10 - static_cast<int>(written.size()));
-    } else {  // the disk was too full even for the summary: that is reported too
-      CHECK(log.find((out / "summary.csv").string() + ": cannot write summary") != std::string::npos);
-    }
+    for (const auto& name : entries(out)) CHECK(name.find(".h5") == std::string::npos);
+    CHECK_FALSE(fs::exists(out / "summary.csv"));
   }
 
-  SECTION("stderr on the full disk too: still exit 1") {
+  SECTION("a summary-level sweep fits where the full one does not") {
+    const auto out = disk / "sweep-summary";
+    std::vector<std::string> args = {"sweep", kOneMassConfig, "--set", "stages[0].duration=1",
+                                     "--runs", "3", "--jobs", "1", "--out", out.string()};
+    const int code = spawn(args, dir / "log");
+    INFO(read(dir / "log"));
+    CHECK(code == 0);
+    CHECK(fs::exists(out / "summary.csv"));
+  }
+
+  SECTION("stderr on the full disk too: still a non-zero exit") {
     std::ofstream(disk / "fill") << std::string(256 * 1024, '.');  // fills what is left
     auto args = kSmallSweep;
     for (const char* a : {"--runs", "2", "--jobs", "2", "--out"}) args.push_back(a);
     args.push_back((disk / "sweep").string());
-    CHECK(spawn(args, disk / "log") == 1);
-    CHECK(spawn({"run", kOneMassConfig, "--out", (disk / "r.h5").string()}, disk / "log") == 1);
+    // Refused up front now (the disk estimate), with the message lost: still exit 2.
+    CHECK(spawn(args, disk / "log") == 2);
+    CHECK(spawn({"run", kOneMassConfig, "--out", (disk / "r.h5").string()}, disk / "log") == 2);
     CHECK_FALSE(fs::exists(disk / "r.h5"));
     CHECK_FALSE(has_temporary(disk));
   }

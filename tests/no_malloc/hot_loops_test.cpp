@@ -522,7 +522,8 @@ TEST_CASE("stage runner: the step loop with recording, for every config", "[no_m
     CHECK((model_solves > 0) == model_backup);  // the exception is used exactly where it exists
     CHECK(guarded_steps == expected_steps);
     std::int64_t updates = 0;
-    for (const auto& s : record.stages) updates += static_cast<std::int64_t>(s.updates.size());
+    for (const auto& s : record.stages)
+      updates += static_cast<std::int64_t>(s.updates.size() + s.history.t.size());  // summary: history
     CHECK(updates > 0);
   }
 }
