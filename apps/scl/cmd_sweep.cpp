@@ -66,6 +66,14 @@ std::string shell_quote(const std::string& s) {
 int emit_slurm(const SweepArgs& a, const std::string& self) {
   namespace fs = std::filesystem;
   if (a.slurm_shards < 1) throw InputError("--slurm-shards: expected a positive number");
+  // Slurm's default MaxArraySize is 1001 (array indices 0-1000); sbatch rejects a larger array
+  // unless the cluster raised it (docs/campaigns.md).
+  constexpr int kSlurmDefaultMaxArraySize = 1001;
+  if (a.slurm_shards > kSlurmDefaultMaxArraySize)
+    eprint("scl sweep: --slurm-shards {} exceeds Slurm's default MaxArraySize of {}; sbatch refuses "
+           "the array unless the cluster's MaxArraySize is larger (scontrol show config | grep "
+           "MaxArraySize); use at most {} shards and more runs per shard\n",
+           a.slurm_shards, kSlurmDefaultMaxArraySize, kSlurmDefaultMaxArraySize);
   const std::string out = fs::absolute(a.out).lexically_normal().string();
   // #SBATCH lines are parsed by sbatch, not bash: a double-quoted value may hold spaces, and a
   // '%' is a filename pattern there ('%%' is a literal one).

@@ -243,7 +243,7 @@ TEST_CASE("sweep: one file per run, summary.csv, same results for --jobs 1 and 2
   }
 }
 
-TEST_CASE("--record: run full by default, sweep summary by default, bad values exit 2", "[apps]") {
+TEST_CASE("record levels on the command line: run full, sweep summary by default, a bad --record exits 2", "[apps]") {
   const auto dir = temp_dir("record");
   const std::string cfg = kSource + "/configs/msd/flat_offline.yaml";
   const auto level = [&](const fs::path& f) {

@@ -256,8 +256,9 @@ TEST_CASE("sweep --resume reruns exactly the runs whose provenance or data diffe
           "[apps][reliability]") {
   const auto dir = temp_dir("resume");
   const std::string out = (dir / "out").string();
+  // Full level: the byte flipped below is in a per-step dataset (/stages/0/x).
   const std::string base =
-      "sweep " + kOneMass + " --runs 3 --set stages[0].duration=5 --out " + out;
+      "sweep " + kOneMass + " --runs 3 --set stages[0].duration=5 --record full --out " + out;
   REQUIRE(run(base + " -q").code == 0);
   const std::string first = read_file(dir / "out" / "summary.csv");
 
@@ -269,7 +270,7 @@ TEST_CASE("sweep --resume reruns exactly the runs whose provenance or data diffe
 
   // Another --set: every run was made by another config and is rerun.
   auto other =
-      run("sweep " + kOneMass + " --runs 3 --set stages[0].duration=6 --resume --out " + out);
+      run("sweep " + kOneMass + " --runs 3 --set stages[0].duration=6 --record full --resume --out " + out);
   INFO(other.output);
   CHECK(other.code == 0);
   CHECK(other.output.find("3 runs (0 resumed, 0 failed)") != std::string::npos);
