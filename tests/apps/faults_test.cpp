@@ -132,6 +132,26 @@ TEST_CASE("SIGINT, SIGTERM and SIGHUP leave a valid file marked incomplete", "[a
   }
 }
 
+TEST_CASE("SIGINT at every record level leaves a valid file marked incomplete", "[apps][faults]") {
+  const std::pair<std::string, std::string> levels[] = {
+      {"decimated:7", "s.attrs['record_level'] == 'decimated' and s['x'].shape[0] == -(-s.attrs['steps'] // 7)"},
+      {"summary", "s.attrs['record_level'] == 'summary' and 'x' not in s and 't' in s['kernel']"}};
+  for (const auto& [level, shape] : levels) {
+    const auto dir = temp_dir("signal-" + level.substr(0, 3));
+    const auto out = dir / "r.h5";
+    auto args = kLongRun;
+    for (const std::string& a : {std::string("--record"), level, std::string("--out"), out.string()})
+      args.push_back(a);
+    const int code = run_and_signal(args, SIGINT, std::chrono::milliseconds(700), dir / "log");
+    INFO(level << ": " << read(dir / "log"));
+    CHECK(code == 130);
+    REQUIRE(fs::exists(out));
+    CHECK(h5attr(out, "f.attrs['complete'] == 0") == 0);
+    CHECK(h5attr(out, "[s := f['stages/%d' % (f.attrs['stage_count'] - 1)]] and s.attrs['steps'] < 300000 and " +
+                          shape) == 0);
+  }
+}
+
 TEST_CASE("an output directory that vanishes during the run is an error, not a crash", "[apps][faults]") {
   const auto dir = temp_dir("vanish");
   const auto outdir = dir / "out";
