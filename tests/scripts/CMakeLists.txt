@@ -51,3 +51,11 @@ add_test(NAME docs_config_keys COMMAND ${docs_check} config-keys --root ${PROJEC
 add_test(NAME docs_words COMMAND ${docs_check} words --root ${PROJECT_SOURCE_DIR})
 add_test(NAME cli_help COMMAND ${docs_check} help --root ${PROJECT_SOURCE_DIR} --scl $<TARGET_FILE:scl>)
 set_tests_properties(docs_links docs_config_keys docs_words cli_help PROPERTIES TIMEOUT 60)
+# Record levels (scripts/record-levels-check): every config under configs/ with seed 1
+# at --record full, decimated:10 and summary; decimated rows are the full file's every 10th and
+# the summary file's metrics and other datasets the full file's, bitwise. About 20 s on 2 cores.
+if(NOT SCL_SANITIZE)
+  add_test(NAME record_levels COMMAND ${PROJECT_SOURCE_DIR}/scripts/record-levels-check
+           --scl $<TARGET_FILE:scl> --jobs 2)
+  set_tests_properties(record_levels PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+endif()
