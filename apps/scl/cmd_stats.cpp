@@ -104,15 +104,16 @@ void add_stats_command(CLI::App& app, Globals& globals) {
     // steps: the filter-active steps of all runs, the certified share (approve + suggest) with a
     // 95 % interval over runs, and the share of each mode.
     fmt::print("{:<26} {:>5} {:>5} {:>22} {:>8} {:>22} {:>12} {:>10} {:>12} {:>30} {:>20} {:>9} {:>12} {:>9} {:>12} "
-               "{:>22} {:>27}\n",
+               "{:>22} {:>27} {:>22}\n",
                "config", "stage", "runs", "stabilising [95% CI]", "diverged", "FSS entry [95% CI]", "FSS unfilt.",
                "FSS filt.", "FSS certif.", "gain error q10/q50/q90", "RMSE q50 (q90)", "interv.", "wall q50 [s]",
-               "upd. rej.", "filter steps", "certified [95% CI]", "appr/sugg/back/last [%]");
+               "upd. rej.", "filter steps", "certified [95% CI]", "appr/sugg/back/last [%]",
+               "cost subopt. q50 (q90)");
     for (const auto& [key, rows] : groups) {
       const std::size_t n = rows.size();
       std::size_t stab = 0, diverged = 0, fss = 0, fss_unfiltered = 0, fss_filtered = 0, fss_certified = 0;
       std::int64_t attempted = 0, rejected = 0, modes[4] = {0, 0, 0, 0};
-      std::vector<double> ge, rmse, wall, interv;
+      std::vector<double> ge, rmse, wall, interv, subopt;
       std::vector<std::pair<std::int64_t, std::int64_t>> certified;  // (approve + suggest, active) per run
       for (const auto& r : rows) {
         stab += r.stabilising;
@@ -122,6 +123,7 @@ void add_stats_command(CLI::App& app, Globals& globals) {
         fss_filtered += r.fss_entries > r.fss_unfiltered;
         fss_certified += r.fss_certified > 0;
         ge.push_back(r.gain_error);
+        if (!std::isnan(r.cost_suboptimality)) subopt.push_back(r.cost_suboptimality);
         rmse.push_back(r.tracking_rmse);
         wall.push_back(r.wall_seconds);
         interv.push_back(static_cast<double>(r.interventions));
@@ -144,11 +146,13 @@ void add_stats_command(CLI::App& app, Globals& globals) {
                                         100 * modes[2] / active, 100 * modes[3] / active);
       const std::string rejected_share =
           attempted == 0 ? "-" : fmt::format("{:.1f}%", 100.0 * static_cast<double>(rejected) / static_cast<double>(attempted));
-      fmt::print("{:<26} {:>5} {:>5} {:>6.1f}% [{:>5.1f}, {:>5.1f}] {:>8} {:>6.1f}% [{:>5.1f}, {:>5.1f}] {:>12} {:>10} {:>12} {:>9.3g} {:>9.3g} {:>9.3g} {:>10.3g} ({:>7.3g}) {:>9.0f} {:>12.4f} {:>9} {:>12} {:>22} {:>27}\n",
+      fmt::print("{:<26} {:>5} {:>5} {:>6.1f}% [{:>5.1f}, {:>5.1f}] {:>8} {:>6.1f}% [{:>5.1f}, {:>5.1f}] {:>12} {:>10} {:>12} {:>9.3g} {:>9.3g} {:>9.3g} {:>10.3g} ({:>7.3g}) {:>9.0f} {:>12.4f} {:>9} {:>12} {:>22} {:>27} {:>22}\n",
                  key.first, key.second, n, 100.0 * stab / n, 100 * s_lo, 100 * s_hi, diverged, 100.0 * fss / n,
                  100 * f_lo, 100 * f_hi, fss_unfiltered, fss_filtered, fss_certified, quantile(ge, 0.1), quantile(ge, 0.5), quantile(ge, 0.9),
                  quantile(rmse, 0.5), quantile(rmse, 0.9), quantile(interv, 0.5), quantile(wall, 0.5), rejected_share,
-                 cert.whole, format_share(cert), mode_shares);
+                 cert.whole, format_share(cert), mode_shares,
+                 subopt.empty() ? std::string("-")
+                                : fmt::format("{:.3g} ({:.3g})", quantile(subopt, 0.5), quantile(subopt, 0.9)));
     }
     globals.exit_code = kOk;
   });

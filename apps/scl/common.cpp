@@ -292,6 +292,7 @@ io::SummaryRow summary_row(std::uint64_t seed, int stage, const experiment::Stag
   r.stage = stage;
   r.stabilising = m.stabilising;
   r.gain_error = m.gain_error;
+  r.cost_suboptimality = m.cost_suboptimality;
   r.fss_entries = m.fss_entries;
   r.tracking_rmse = m.tracking_rmse;
   r.wall_seconds = m.wall_seconds;
@@ -321,6 +322,7 @@ io::SummaryRow summary_row(std::uint64_t seed, int stage, const io::StageSummary
   r.stage = stage;
   r.stabilising = st.stabilising;
   r.gain_error = st.gain_error;
+  r.cost_suboptimality = st.cost_suboptimality;
   r.fss_entries = st.fss_entries;
   r.tracking_rmse = st.tracking_rmse;
   r.wall_seconds = st.wall_seconds;

@@ -333,6 +333,8 @@ RunSummary read_file(const std::string& file_path) {
     s.name = read_string(g.get(), where, "name");
     s.stabilising = read_integer(g.get(), where, "stabilising") != 0;
     s.gain_error = read_double(g.get(), where, "gain_error");
+    if (H5Aexists(g.get(), "cost_suboptimality") > 0)
+      s.cost_suboptimality = read_double(g.get(), where, "cost_suboptimality");
     s.fss_entries = read_integer(g.get(), where, "fss_entries");
     s.interventions = read_integer(g.get(), where, "interventions");
     if (H5Aexists(g.get(), "fss_entries_unfiltered") > 0)

@@ -680,7 +680,7 @@ std::vector<unsigned char> build_summary_file(const std::vector<SummaryRow>& row
                                  {"filter_suggest", &SummaryRow::filter_suggest, {}},
                                  {"filter_backup", &SummaryRow::filter_backup, {}},
                                  {"filter_last_resort", &SummaryRow::filter_last_resort, {}}};
-    std::vector<double> gain, rmse, wall, sim_time;
+    std::vector<double> gain, subopt, rmse, wall, sim_time;
     std::vector<std::string> config;
     for (const auto& r : rows) {
       seed.push_back(r.seed);
@@ -691,6 +691,7 @@ std::vector<unsigned char> build_summary_file(const std::vector<SummaryRow>& row
       fss_unfiltered.push_back(r.fss_unfiltered);
       fss_certified.push_back(r.fss_certified);
       gain.push_back(r.gain_error);
+      subopt.push_back(r.cost_suboptimality);
       rmse.push_back(r.tracking_rmse);
       wall.push_back(r.wall_seconds);
       diverged.push_back(r.diverged ? 1 : 0);
@@ -702,6 +703,7 @@ std::vector<unsigned char> build_summary_file(const std::vector<SummaryRow>& row
     w.dataset(root, "stage", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, stage.data());
     w.dataset(root, "stabilising", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, stabilising.data());
     w.dataset(root, "gain_error", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, gain.data());
+    w.dataset(root, "cost_suboptimality", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, subopt.data());
     w.dataset(root, "fss_entries", H5T_STD_I64LE, H5T_NATIVE_INT64, {n}, fss.data());
     w.dataset(root, "tracking_rmse", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, rmse.data());
     w.dataset(root, "wall_seconds", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, wall.data());

@@ -3,6 +3,7 @@
 // datasets and attributes are a contract with the analysis scripts; see write_hdf5 for the
 // layout. HDF5 itself is confined to lib/io/*.cpp.
 #include <cstdint>
+#include <limits>
 #include <string>
 
 #include "io/summary_table.hpp"
@@ -59,6 +60,7 @@ struct StageSummary {
   std::string name;
   bool stabilising{false};
   double gain_error{0.0};
+  double cost_suboptimality{std::numeric_limits<double>::quiet_NaN()};  ///< NaN in older files
   long long fss_entries{0};
   long long interventions{0};
   long long fss_entries_unfiltered{0};  ///< 0 in files written before these attributes

@@ -22,7 +22,7 @@ constexpr const char* kNames[] = {
     "updates_accepted", "rejected_rank_deficient", "rejected_ill_conditioned",
     "rejected_non_finite", "rejected_singular_H_uu", "rejected_indefinite_H_uu",
     "filter_approve", "filter_suggest", "filter_backup", "filter_last_resort",
-    "config"};
+    "cost_suboptimality", "config"};
 constexpr std::size_t kColumns = std::size(kNames);
 
 }  // namespace
@@ -31,13 +31,14 @@ void write_summary_csv(const std::vector<SummaryRow>& rows, const std::string& p
   std::string text = std::string(kSummaryHeader) + "\n";
   for (const auto& r : rows)
     fmt::format_to(std::back_inserter(text),
-                   "{},{},{},{:.10g},{},{:.10g},{:.6f},{},{},{},{},{:.10g},{},{},{},{},{},{},{},{},{},{},{}\n",
+                   "{},{},{},{:.10g},{},{:.10g},{:.6f},{},{},{},{},{:.10g},{},{},{},{},{},{},{},{},{},{},{:.10g},{}\n",
                    r.seed, r.stage, r.stabilising ? 1 : 0, r.gain_error, r.fss_entries,
                    r.tracking_rmse, r.wall_seconds, r.interventions, r.fss_unfiltered,
                    r.fss_certified, r.diverged ? 1 : 0, r.sim_time, r.updates_accepted,
                    r.rejected_rank_deficient, r.rejected_ill_conditioned, r.rejected_non_finite,
                    r.rejected_singular_huu, r.rejected_indefinite_huu, r.filter_approve,
-                   r.filter_suggest, r.filter_backup, r.filter_last_resort, r.config);
+                   r.filter_suggest, r.filter_backup, r.filter_last_resort, r.cost_suboptimality,
+                   r.config);
   detail::write_file_atomically(path, text.data(), text.size(), "summary");
 }
 
@@ -53,9 +54,10 @@ std::vector<SummaryRow> read_summary_csv(const std::string& path) {
     std::vector<std::string> f;
     std::stringstream ss(line);
     for (std::string cell; std::getline(ss, cell, ',');) f.push_back(cell);
-    if (f.size() != 7 && f.size() != 9 && f.size() != 11 && f.size() != 13 && f.size() != kColumns)
-      throw InputError(fmt::format("{}:{}: expected {} columns (or 7, 9, 11 or 13 of earlier versions), got {}",
-                                   path, number, kColumns, f.size()));
+    if (f.size() != 7 && f.size() != 9 && f.size() != 11 && f.size() != 13 &&
+        f.size() != kColumns - 1 && f.size() != kColumns)
+      throw InputError(fmt::format("{}:{}: expected {} columns (or 7, 9, 11, 13 or {} of earlier versions), got {}",
+                                   path, number, kColumns, kColumns - 1, f.size()));
     // Every cell whole: "1x" or "0.01abc" is an error, not 1 or 0.01; counts are >= 0.
     const auto bad = [&](std::size_t column, const char* expected) {
       const std::size_t named = column + 1 == f.size() && f.size() > 7 ? kColumns - 1 : column;
@@ -102,7 +104,7 @@ std::vector<SummaryRow> read_summary_csv(const std::string& path) {
       r.diverged = f[10] == "1";
       r.sim_time = real(11);
     }
-    if (f.size() == kColumns) {
+    if (f.size() >= kColumns - 1) {
       std::int64_t* counts[] = {&r.updates_accepted,        &r.rejected_rank_deficient,
                                 &r.rejected_ill_conditioned, &r.rejected_non_finite,
                                 &r.rejected_singular_huu,    &r.rejected_indefinite_huu,
@@ -110,6 +112,7 @@ std::vector<SummaryRow> read_summary_csv(const std::string& path) {
                                 &r.filter_backup,            &r.filter_last_resort};
       for (std::size_t i = 0; i < std::size(counts); ++i) *counts[i] = count(12 + i);
     }
+    if (f.size() == kColumns) r.cost_suboptimality = real(22);
     if (f.size() >= 9) {
       r.config = f.back();
       if (r.config.empty()) throw bad(f.size() - 1, "a config name");

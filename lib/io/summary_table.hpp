@@ -1,6 +1,7 @@
 #pragma once
 // The per-run, per-stage table of a sweep: summary.csv (and summary.h5 from `scl merge`).
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -33,6 +34,8 @@ struct SummaryRow {
   std::int64_t filter_suggest{0};
   std::int64_t filter_backup{0};
   std::int64_t filter_last_resort{0};
+  /// (J(K) − J*)/J* of the stage's final gain (StageMetrics); NaN in files without the column.
+  double cost_suboptimality{std::numeric_limits<double>::quiet_NaN()};
   std::string config;
 };
 
@@ -42,12 +45,13 @@ inline const char* kSummaryHeader =
     "seed,stage,stabilising,gain_error,fss_entries,tracking_rmse,wall_seconds,interventions,fss_unfiltered,"
     "fss_certified,diverged,sim_time,updates_accepted,rejected_rank_deficient,rejected_ill_conditioned,"
     "rejected_non_finite,rejected_singular_H_uu,rejected_indefinite_H_uu,filter_approve,filter_suggest,"
-    "filter_backup,filter_last_resort,config";
+    "filter_backup,filter_last_resort,cost_suboptimality,config";
 
 /// Writes the rows atomically (temporary + rename). @throws RunError.
 void write_summary_csv(const std::vector<SummaryRow>& rows, const std::string& path);
-/// Reads a summary.csv: the 23-column form and the 7-, 9-, 11- and 13-column forms of earlier
-/// versions (the columns they lack read as 0, a 7-column row's config as "").
+/// Reads a summary.csv: the 24-column form and the 7-, 9-, 11-, 13- and 23-column forms of
+/// earlier versions (the columns they lack read as 0, cost_suboptimality as NaN, a 7-column
+/// row's config as "").
 /// @throws InputError "path:line: ..." on a malformed file.
 std::vector<SummaryRow> read_summary_csv(const std::string& path);
 

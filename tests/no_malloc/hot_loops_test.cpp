@@ -148,7 +148,12 @@ TEST_CASE("Q-learner: act and observe, per step and per epoch update", "[no_mall
       {Algorithm::kValueIteration, true, 1.0, Estimator::kAllData, Instrument::kNone, 1, 20},
       {Algorithm::kPolicyIteration, true, 1.0, Estimator::kAllData, Instrument::kNone, 1, 20},
       {Algorithm::kValueIteration, true, 1.0, Estimator::kAllData, Instrument::kLagged2sls, 2, 15},
-      {Algorithm::kPolicyIteration, true, 1.0, Estimator::kAllData, Instrument::kLagged2sls, 1, 0}};
+      {Algorithm::kPolicyIteration, true, 1.0, Estimator::kAllData, Instrument::kLagged2sls, 1, 0},
+      // Least squares in square-root form with sweeps: auto (affine sweeps, residual gate) and a
+      // stated count.
+      {Algorithm::kValueIteration, true, 1.0, Estimator::kAllData, Instrument::kNone, 0, 0},
+      {Algorithm::kValueIteration, true, 1.0, Estimator::kAllData, Instrument::kNone, 4, 15},
+      {Algorithm::kValueIteration, true, 1.0, Estimator::kAllData, Instrument::kLagged, 5, 0}};
   for (const Case& c : cases) {
     scl::agent::LearnerOptions o;
     o.algorithm = c.algorithm;
@@ -455,6 +460,14 @@ TEST_CASE("stage runner: the step loop with recording, for every config", "[no_m
   for (const fs::path& file : configs) cases.push_back({file, {}});
   cases.push_back({fs::path(SCL_SOURCE_DIR) / "configs/msd/safe_curriculum.yaml",
                    {"defaults.sysid.estimator=instrumental"}});
+  // The model-based learner (its Riccati solve allocates and is bracketed by model_solve), with
+  // and without SHERPA; the all-data least squares with sweeps: auto on a noise-free config.
+  cases.push_back({fs::path(SCL_SOURCE_DIR) / "configs/msd/safe_curriculum.yaml",
+                   {"defaults.agent.algorithm=model_based"}});
+  cases.push_back({fs::path(SCL_SOURCE_DIR) / "configs/msd/curriculum_noise.yaml",
+                   {"defaults.agent.algorithm=model_based"}});
+  cases.push_back({fs::path(SCL_SOURCE_DIR) / "configs/msd/curriculum.yaml",
+                   {"defaults.agent.estimator=all_data"}});
   // Every record level (issue 25): the decimated and summary recorders skip rows, never
   // allocate them.
   scl::experiment::RecordSpec decimated, summary;
@@ -519,7 +532,11 @@ TEST_CASE("stage runner: the step loop with recording, for every config", "[no_m
     bool model_backup = false;
     for (const auto& s : spec.stages)
       if (const auto* sh = std::get_if<scl::experiment::SherpaSpec>(&s.safety)) model_backup = model_backup || sh->model_backup;
-    CHECK((model_solves > 0) == model_backup);  // the exception is used exactly where it exists
+    bool model_based = false;
+    for (const auto& s : spec.stages)
+      model_based = model_based || s.learner.algorithm == scl::agent::Algorithm::kModelBased;
+    // The exception is used exactly where it exists.
+    CHECK((model_solves > 0) == (model_backup || model_based));
     CHECK(guarded_steps == expected_steps);
     std::int64_t updates = 0;
     for (const auto& s : record.stages)
