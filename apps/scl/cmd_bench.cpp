@@ -11,6 +11,12 @@
 // measure its cost). The quadrotor safe curriculum with value iteration
 // (quadrotor/safe_curriculum_vi) runs with interval and with zonotope sets, and the ratio of the
 // two (and of the MSD safe curriculum's) is printed.
+// `--profile` then runs every case once more (each seed once) with the stage runner's per-part
+// timers on and prints, per case, the time per simulated step of each part: environment, agent
+// (act and cost; observe without and with an attempted update), identifier (and its handoff of
+// the model to the filter), filter (decision, search, propagation), recorder, set-up, the
+// record's finish and the HDF5 write. The profiled run reads the clock about ten times a step;
+// its total is printed against the unprofiled median so the overhead is visible.
 #include <fmt/format.h>
 #include <time.h>
 #include <unistd.h>
@@ -57,19 +63,61 @@ struct Timing {
   double wall{0.0}, cpu{0.0}, wall_no_io{0.0};
 };
 
+// One case's profile table: µs per simulated step of each part, its share of the total, how
+// often it ran and µs per call.
+void print_profile(const char* label, const experiment::StageProfile& p, double write_s,
+                   double total_s, double unprofiled_s, int seeds) {
+  using P = experiment::StageProfile;
+  const double steps = static_cast<double>(std::max<std::int64_t>(1, p.steps));
+  fmt::print("\n{} ({} seeds, {} steps): profiled {:.2f} us/step, unprofiled median {:.2f} us/step\n",
+             label, seeds, p.steps, 1e6 * total_s / steps, 1e6 * unprofiled_s / steps);
+  fmt::print("  {:<38} {:>9} {:>7} {:>9} {:>10}\n", "part", "us/step", "share", "calls", "us/call");
+  double accounted = 0.0;
+  // calls < 0: not counted (the part runs about once a step).
+  const auto row = [&](const std::string& name, double sec, std::int64_t calls, bool top) {
+    if (top) accounted += sec;
+    const std::string c = calls >= 0 ? fmt::format("{}", calls) : "";
+    const std::string per = calls > 0 ? fmt::format("{:.2f}", 1e6 * sec / static_cast<double>(calls)) : "";
+    fmt::print("  {:<38} {:>9.3f} {:>6.1f}% {:>9} {:>10}\n", name, 1e6 * sec / steps,
+               100.0 * sec / total_s, c, per);
+  };
+  const auto part = [&](P::Part i) { return p.seconds[i]; };
+  const auto calls = [&](P::Part i) { return p.calls[i]; };
+  row("environment", part(P::kEnvironment), -1, true);
+  row("agent act + cost", part(P::kAgentAct), -1, true);
+  row("agent statistics (observe, no update)", part(P::kAgentStatistics), calls(P::kAgentStatistics), true);
+  row("agent updates (observe, attempted)", part(P::kAgentUpdate), calls(P::kAgentUpdate), true);
+  row("identifier (observe and solve)", part(P::kIdentifier) - p.handoff_seconds, calls(P::kIdentifier), true);
+  row(fmt::format("model handoff ({} model gains)", p.model_gains), p.handoff_seconds, p.handoffs, true);
+  const double search = p.filter.search_seconds, prop = p.filter.propagation_seconds;
+  row("filter", part(P::kFilter), -1, true);
+  row("  decision (outside searches)", part(P::kFilter) - search, -1, false);
+  row("  search (outside propagation)", search - prop, p.filter.searches, false);
+  row("  propagation (successors, projections)", prop, p.filter.projections, false);
+  row("recorder (in the loop)", part(P::kRecorder), -1, true);
+  row("set-up (per stage)", part(P::kSetup), calls(P::kSetup), true);
+  row("record finish (per stage)", part(P::kFinish), calls(P::kFinish), true);
+  row("HDF5 write (per run)", write_s, seeds, true);
+  row("rest (run loop, between stages)", total_s - accounted, -1, false);
+  row("total", total_s, -1, false);
+}
+
 }  // namespace
 
 void add_bench_command(CLI::App& app, Globals& globals) {
   auto repeats = std::make_shared<int>(3);
   auto seeds = std::make_shared<int>(5);
   auto sets = std::make_shared<std::vector<std::string>>();
+  auto profile = std::make_shared<bool>(false);
   CLI::App* cmd = app.add_subcommand("bench", "benchmark: simulated seconds per wall second, one thread");
   cmd->add_option("--repeats", *repeats, "timed repetitions per case (median reported)")->check(CLI::Range(1, 1000));
   cmd->add_option("--seeds", *seeds, "seeds per case, run back to back (1..N)")->check(CLI::Range(1, 1000));
   cmd->add_option("--set", *sets,
                   "override a value of the msd/safe_curriculum cases (yaml.path=value, repeatable), "
                   "applied before each case's own overrides");
-  cmd->callback([repeats, seeds, sets, &globals]() {
+  cmd->add_flag("--profile", *profile,
+                "then run every case once more with per-part timers and print where the time goes");
+  cmd->callback([repeats, seeds, sets, profile, &globals]() {
     std::vector<BenchCase> cases = {
         {"msd/flat_online", "msd/flat_online", {}, 2.3},
         {"msd/curriculum", "msd/curriculum", {}, 7.0},
@@ -148,6 +196,27 @@ void add_bench_command(CLI::App& app, Globals& globals) {
                "interval sets; quadrotor/safe_curriculum_vi {:.2f}x ({:.2f}x)\n",
                msd_zono.wall / with.wall, msd_zono.cpu / with.cpu, quad_zono.wall / quad_int.wall,
                quad_zono.cpu / quad_int.cpu);
+    if (*profile) {
+      fmt::print("\nprofile: one more pass per case (each seed once), per-part steady-clock timers on\n");
+      for (std::size_t ci = 0; ci < n_cases; ++ci) {
+        auto& spec = specs[ci];
+        experiment::StageProfile prof;
+        experiment::RunOptions options;
+        options.profile = &prof;
+        double write_s = 0.0, total_s = 0.0;
+        for (int s = 1; s <= *seeds; ++s) {
+          spec.seed = static_cast<std::uint64_t>(s);
+          const auto t0 = std::chrono::steady_clock::now();
+          const auto record = experiment::run(spec, kVersion, options);
+          const auto t1 = std::chrono::steady_clock::now();
+          io::write_hdf5(record, (dir / "bench.h5").string());
+          const auto t2 = std::chrono::steady_clock::now();
+          write_s += std::chrono::duration<double>(t2 - t1).count();
+          total_s += std::chrono::duration<double>(t2 - t0).count();
+        }
+        print_profile(cases[ci].label, prof, write_s, total_s, timings[ci].wall, *seeds);
+      }
+    }
     std::filesystem::remove_all(dir);
     globals.exit_code = kOk;
   });

@@ -5,6 +5,7 @@
 #include <stdexcept>
 #include <utility>
 
+#include "common/stopwatch.hpp"
 #include "experiment/model_prior.hpp"
 
 namespace scl::experiment {
@@ -50,6 +51,8 @@ ModelHandoff::Step ModelHandoff::observe(const Eigen::Ref<const Eigen::VectorXd>
   if (!data || identifier_->updates() == seen_updates_) return step;
   seen_updates_ = identifier_->updates();
   step.new_model = true;
+  Stopwatch watch(profile_ != nullptr ? &profile_->handoff_seconds : nullptr);
+  if (profile_ != nullptr) ++profile_->handoffs;
   if (have_prior_) {
     if (intersect(prior_, identifier_->model(), combined_) > 0) ++prior_conflicts_;
     hand_on(combined_);
@@ -58,6 +61,7 @@ ModelHandoff::Step ModelHandoff::observe(const Eigen::Ref<const Eigen::VectorXd>
   }
   if (model_backup_ && (last_gain_step_ < 0 || k - last_gain_step_ >= model_backup_every_)) {
     last_gain_step_ = k;
+    if (profile_ != nullptr) ++profile_->model_gains;
     offer_model_gain();
   }
   return step;

@@ -13,6 +13,7 @@
 
 #include "agent/lqt_task.hpp"
 #include "experiment/spec.hpp"
+#include "experiment/stage_profile.hpp"
 #include "interval/interval_model.hpp"
 #include "safety/safety_filter.hpp"
 #include "sysid/identifier.hpp"
@@ -66,6 +67,9 @@ class ModelHandoff {
   std::int64_t prior_conflicts() const { return prior_conflicts_; }
   /// The interval model last handed to the filter.
   const interval::IntervalModel& interval_model() const { return imodel_; }
+  /// Accumulates the handoff's share of observe() (set_model, the model gain) into
+  /// `profile->handoff_seconds` (nullptr: off).
+  void set_profile(StageProfile* profile) { profile_ = profile; }
   /// Names of [vec(A) vec(B) vec(F)], row-major ("A[0,1]"); empty when not enabled.
   const std::vector<std::string>& parameter_names() const { return names_; }
 
@@ -90,6 +94,7 @@ class ModelHandoff {
   agent::LqtTask task_est_;  ///< the agent's task with the identified midpoint's T, B1
   Eigen::MatrixXd supervisor_K_;
   std::function<void(bool)> model_solve_;
+  StageProfile* profile_{nullptr};
 };
 
 }  // namespace scl::experiment

@@ -26,6 +26,7 @@ RunRecord run(const RunSpec& spec, const std::string& scl_version, const RunOpti
       ctx.progress_every = std::max<std::int64_t>(1, options.progress_every);
     }
     ctx.model_solve = options.model_solve;
+    ctx.profile = options.profile;
     StageRecord rec = run_stage(spec.stages[i], ctx);
     carry = carry_from(rec, spec.stages[i].plant);
     const bool interrupted = options.stop != nullptr && options.stop->load();

@@ -21,6 +21,8 @@ struct RunOptions {
   /// the identified model every `safety.model_backup_every` steps), the one part of the step
   /// loop that allocates; tests/no_malloc uses it to leave exactly that section out.
   std::function<void(bool)> model_solve;
+  /// If set, every stage adds its per-part times to it (StageContext::profile).
+  StageProfile* profile{nullptr};
 };
 
 /// Runs every stage of `spec` in order, carrying the kernel from stage to stage.

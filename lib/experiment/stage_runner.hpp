@@ -13,6 +13,7 @@
 #include "experiment/learning_agent.hpp"
 #include "experiment/record.hpp"
 #include "experiment/spec.hpp"
+#include "experiment/stage_profile.hpp"
 
 namespace spdlog {
 class logger;
@@ -31,6 +32,9 @@ struct StageContext {
   std::int64_t progress_every{10000};
   /// See RunOptions::model_solve; may be empty.
   std::function<void(bool)> model_solve;
+  /// If set, the time of each part of the stage is added to it (scl bench --profile); the loop
+  /// then reads the steady clock between parts. nullptr: the loop has no clock reads.
+  StageProfile* profile{nullptr};
 };
 
 /// What `rec`, the record of a stage with plant `plant`, hands on to the next stage. `plant` is

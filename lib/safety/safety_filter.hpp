@@ -43,6 +43,20 @@ struct StepInput {
   const Eigen::MatrixXd* K_fallback{nullptr};
 };
 
+/// Time spent inside a filter (scl bench --profile), accumulated while set_profile() holds it.
+struct FilterProfile {
+  double search_seconds{0.0};       ///< certifying actions (approve, suggest), projections included
+  double propagation_seconds{0.0};  ///< interval one-step successors and backup projections
+  std::int64_t searches{0};         ///< actions certified (the agent's and suggested ones)
+  std::int64_t projections{0};      ///< backup projections
+  void add(const FilterProfile& o) {
+    search_seconds += o.search_seconds;
+    propagation_seconds += o.propagation_seconds;
+    searches += o.searches;
+    projections += o.projections;
+  }
+};
+
 class SafetyFilter {
  public:
   virtual ~SafetyFilter() = default;
@@ -67,6 +81,9 @@ class SafetyFilter {
   }
   /// The safe set over the restricted states, for the record; nullptr if the filter keeps none.
   virtual const SafeSet* sss() const { return nullptr; }
+  /// Accumulates the filter's internal timing into `profile` (nullptr: off, the default). A
+  /// filter without internal parts ignores it.
+  virtual void set_profile(FilterProfile* /*profile*/) {}
 };
 
 /// The trivial filter: approves everything, never active (ablations and tests).

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <stdexcept>
 
+#include "common/stopwatch.hpp"
+
 namespace scl::safety {
 
 Sherpa::Sherpa(const SherpaParams& params, std::uint64_t seed)
@@ -71,6 +73,8 @@ void Sherpa::observe(const Eigen::Ref<const Eigen::VectorXd>& X_meas) {
 
 int Sherpa::project(const Eigen::Ref<const Eigen::MatrixXd>& K, const Eigen::Ref<const Eigen::VectorXd>& mid,
                     const Eigen::Ref<const Eigen::VectorXd>& rad) {
+  Stopwatch watch(profile_ != nullptr ? &profile_->propagation_seconds : nullptr);
+  if (profile_ != nullptr) ++profile_->projections;
   int certified = 0;
   const auto visit = [&](int j, const Eigen::Ref<const Eigen::VectorXd>& c,
                          const Eigen::Ref<const Eigen::VectorXd>& r) {
@@ -142,7 +146,12 @@ int Sherpa::remember(const Eigen::Ref<const Eigen::MatrixXd>& K) {
 
 bool Sherpa::certify_action(const Eigen::Ref<const Eigen::VectorXd>& u, const Eigen::Ref<const Eigen::MatrixXd>& K_policy,
                             int* tried) {
-  prop_.step(x0_mid_, x0_rad_, u, zero_u_, x1_mid_, x1_rad_);
+  Stopwatch watch(profile_ != nullptr ? &profile_->search_seconds : nullptr);
+  if (profile_ != nullptr) ++profile_->searches;
+  {
+    Stopwatch step_watch(profile_ != nullptr ? &profile_->propagation_seconds : nullptr);
+    prop_.step(x0_mid_, x0_rad_, u, zero_u_, x1_mid_, x1_rad_);
+  }
   if (!sss_.contains(x1_mid_, x1_rad_)) return false;
   return certify_from(x1_mid_, x1_rad_, K_policy, tried);
 }
@@ -273,9 +282,14 @@ void Sherpa::last_resort(const StepInput& in, Eigen::Ref<Eigen::VectorXd> u, Dec
 
 bool Sherpa::would_approve(const StepInput& in, const Eigen::Ref<const Eigen::VectorXd>& u) {
   if (!have_model_) return false;
+  Stopwatch watch(profile_ != nullptr ? &profile_->search_seconds : nullptr);
+  if (profile_ != nullptr) ++profile_->searches;
   x0_mid_ = in.X_meas;
   if (p_.noise_in_initial) x0_rad_ = p_.noise_radius; else x0_rad_.setZero();
-  prop_.step(x0_mid_, x0_rad_, u, zero_u_, x1_mid_, x1_rad_);
+  {
+    Stopwatch step_watch(profile_ != nullptr ? &profile_->propagation_seconds : nullptr);
+    prop_.step(x0_mid_, x0_rad_, u, zero_u_, x1_mid_, x1_rad_);
+  }
   if (!sss_.contains(x1_mid_, x1_rad_)) return false;
   K_proj_ = in.K_policy;
   if (!p_.include_supervisor)

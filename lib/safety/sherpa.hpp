@@ -92,6 +92,7 @@ class Sherpa final : public SafetyFilter {
   void clear_model_gain() override { have_model_gain_ = false; }
   bool would_approve(const StepInput& in, const Eigen::Ref<const Eigen::VectorXd>& u) override;
   const SafeSet* sss() const override { return &sss_; }
+  void set_profile(FilterProfile* profile) override { profile_ = profile; }
   bool has_model_gain() const { return have_model_gain_; }
   const SafeSet& safe_set() const { return sss_; }
   const VisitedIndex& visited() const { return visited_; }
@@ -136,6 +137,7 @@ class Sherpa final : public SafetyFilter {
   bool have_plan_gain_{false};
   Eigen::MatrixXd model_K_;              ///< model-based candidate
   bool have_model_gain_{false};
+  FilterProfile* profile_{nullptr};
 };
 
 }  // namespace scl::safety

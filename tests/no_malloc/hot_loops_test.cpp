@@ -451,11 +451,19 @@ TEST_CASE("stage runner: the step loop with recording, for every config", "[no_m
   // The production logger path: debug messages (rejected epochs) are filtered, not formatted.
   spdlog::default_logger_raw()->set_level(spdlog::level::warn);
   // Every config as shipped, and the MSD safe curriculum with the instrumental identifier.
-  std::vector<std::pair<fs::path, std::vector<std::string>>> cases;
-  for (const fs::path& file : configs) cases.push_back({file, {}});
+  // Last, the MSD safe curriculum with the per-part profile on (scl bench --profile: the stage
+  // runner's timed loop and the filter's and handoff's timers).
+  struct Case {
+    fs::path file;
+    std::vector<std::string> sets;
+    bool profiled;
+  };
+  std::vector<Case> cases;
+  for (const fs::path& file : configs) cases.push_back({file, {}, false});
   cases.push_back({fs::path(SCL_SOURCE_DIR) / "configs/msd/safe_curriculum.yaml",
-                   {"defaults.sysid.estimator=instrumental"}});
-  for (const auto& [file, sets] : cases) {
+                   {"defaults.sysid.estimator=instrumental"}, false});
+  cases.push_back({fs::path(SCL_SOURCE_DIR) / "configs/msd/safe_curriculum.yaml", {}, true});
+  for (const auto& [file, sets, profiled] : cases) {
     scl::experiment::RunSpec spec = scl::config::load_file(file.string(), sets);
     // Short stages keep the test fast (also under the sanitizers), long enough for several
     // kernel updates, the first identified model and the safety filter's decisions.
@@ -498,8 +506,16 @@ TEST_CASE("stage runner: the step loop with recording, for every config", "[no_m
       }
       expected_steps += rec.steps - (rec.metrics.diverged ? 2 : 1);
     };
+    scl::experiment::StageProfile profile;
+    if (profiled) opts.profile = &profile;
     const scl::experiment::RunRecord record = scl::experiment::run(spec, "test", opts);
-    INFO(file.string() << (sets.empty() ? "" : " --set " + sets.front()));
+    INFO(file.string() << (sets.empty() ? "" : " --set " + sets.front())
+                       << (profiled ? " (profiled)" : ""));
+    if (profiled) {
+      CHECK(profile.steps > 0);
+      CHECK(profile.filter.projections > 0);
+      CHECK(profile.handoffs > 0);
+    }
     CHECK(window.eigen == 0);
     CHECK(window.news == 0);
     CHECK(ended_open == 0);
