@@ -191,10 +191,15 @@ bool InstrumentalIdentifier::observe(const Eigen::Ref<const Eigen::VectorXd>& x,
     s_.segment(l_, n_) = x;
     s_.segment(l_ + n_, m_) = u;
     s_.tail(n_) = x_next;
-    s0_.noalias() += s_ * s_.transpose();
+    // Only the blocks the solve reads, each entry the same product added as in the full outer
+    // products: the first l rows of Σ s sᵀ (S_zz, S_zφ, S_zy) and, of Σ s_k s_{k−1}ᵀ, the
+    // instruments' block and the [φ; y₊] block.
+    s0_.topRows(l_).noalias() += s_.head(l_) * s_.transpose();
     count_ += 1.0;
     if (have_s_prev_) {
-      s1_.noalias() += s_ * s_prev_.transpose();
+      s1_.topLeftCorner(l_, l_).noalias() += s_.head(l_) * s_prev_.head(l_).transpose();
+      s1_.bottomRightCorner(q_ + n_, q_ + n_).noalias() +=
+          s_.tail(q_ + n_) * s_prev_.tail(q_ + n_).transpose();
       p00_.noalias() += s_prev_.head(l_) * s_prev_.head(l_).transpose();
       p11_.noalias() += s_.head(l_) * s_.head(l_).transpose();
       pairs_ += 1.0;
