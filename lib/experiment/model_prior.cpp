@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "common/glob.hpp"
+#include "interval/propagation.hpp"
 #include "plant/lti.hpp"
 
 namespace scl::experiment {
@@ -52,15 +53,16 @@ void fill(const CarrySpec& spec, const Eigen::MatrixXd* prev_c, const Eigen::Mat
 int intersect_matrix(const Eigen::MatrixXd& pc, const Eigen::MatrixXd& pr,
                      const Eigen::MatrixXd& dc, const Eigen::MatrixXd& dr, Eigen::MatrixXd& c,
                      Eigen::MatrixXd& r) {
-  constexpr double kInf = std::numeric_limits<double>::infinity();
+  // interval::next_up / next_down: std::nextafter towards ±inf without the libm call (bit for bit
+  // the same values; this runs at every solve and the call was 3 % of the default experiment).
+  using interval::next_down;
+  using interval::next_up;
   int conflicts = 0;
   for (Eigen::Index j = 0; j < pc.cols(); ++j)
     for (Eigen::Index i = 0; i < pc.rows(); ++i) {
       // Ends rounded outward, so [lo, hi] holds the exact intersection of the two intervals.
-      const double lo = std::max(std::nextafter(pc(i, j) - pr(i, j), -kInf),
-                                 std::nextafter(dc(i, j) - dr(i, j), -kInf));
-      const double hi = std::min(std::nextafter(pc(i, j) + pr(i, j), kInf),
-                                 std::nextafter(dc(i, j) + dr(i, j), kInf));
+      const double lo = std::max(next_down(pc(i, j) - pr(i, j)), next_down(dc(i, j) - dr(i, j)));
+      const double hi = std::min(next_up(pc(i, j) + pr(i, j)), next_up(dc(i, j) + dr(i, j)));
       if (!(lo <= hi)) {
         ++conflicts;
         c(i, j) = dc(i, j);
@@ -69,7 +71,7 @@ int intersect_matrix(const Eigen::MatrixXd& pc, const Eigen::MatrixXd& pr,
       }
       const double mid = 0.5 * (lo + hi);
       c(i, j) = mid;
-      r(i, j) = std::nextafter(std::max(hi - mid, mid - lo), kInf);
+      r(i, j) = next_up(std::max(hi - mid, mid - lo));
     }
   return conflicts;
 }
