@@ -76,6 +76,7 @@ Propagator::Propagator(Eigen::Index nx, Eigen::Index m, Eigen::Index max_horizon
     throw std::invalid_argument("interval::Propagator: at most 63 inputs (the set of unsaturated "
                                 "rows is a 64-bit mask); got " + std::to_string(m));
   rc_ = rounding_constants(nx, m);
+  wide_ = avx2_available();
   u_lo_ = Eigen::VectorXd::Constant(m, -std::numeric_limits<double>::infinity());
   u_hi_ = Eigen::VectorXd::Constant(m, std::numeric_limits<double>::infinity());
   model_.Tc = Eigen::MatrixXd::Zero(nx, nx);
@@ -109,6 +110,18 @@ Propagator::Propagator(Eigen::Index nx, Eigen::Index m, Eigen::Index max_horizon
     z_order_idx_.assign(static_cast<std::size_t>(z_cap_), 0);
     z_boxed_.assign(static_cast<std::size_t>(z_cap_), 0);
   }
+}
+
+bool Propagator::avx2_available() {
+#if SCL_INTERVAL_AVX2_DISPATCH
+  static const bool available = [] {
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx2") != 0;
+  }();
+  return available;
+#else
+  return false;
+#endif
 }
 
 void Propagator::set_model(const IntervalModel& model) {

@@ -128,6 +128,14 @@
 #error "scl::interval: needs FLT_EVAL_METHOD == 0 (no excess precision, e.g. SSE2 rather than x87)"
 #endif
 
+// The AVX2 build of the run-time-size enclosure loop (Propagator::wide_vectors): GCC or Clang
+// on x86-64 when the translation unit itself is not built for AVX2 already.
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(__AVX2__)
+#define SCL_INTERVAL_AVX2_DISPATCH 1
+#else
+#define SCL_INTERVAL_AVX2_DISPATCH 0
+#endif
+
 namespace scl::interval {
 
 static_assert(std::numeric_limits<double>::is_iec559, "scl::interval needs IEEE binary64");
@@ -274,6 +282,16 @@ class Propagator {
   Eigen::Index last_generators() const { return z_g_; }
   int last_reductions() const { return last_reductions_; }
 
+  /// Whether the run-time-size enclosure loop (nx > 8, e.g. the quadrotor's 14) runs its AVX2
+  /// build: the same IEEE operations on each entry in the same order, four entries per
+  /// instruction instead of two, so the enclosures are bit for bit those of the SSE2 build (no
+  /// fused multiply-add: the target is avx2 alone). On by default where the CPU has AVX2.
+  bool wide_vectors() const { return wide_; }
+  /// Turns the AVX2 build off (or back on, if the CPU has it), e.g. to compare the two.
+  void set_wide_vectors(bool on) { wide_ = on && avx2_available(); }
+  /// Whether this CPU (and OS) runs AVX2 code and this build has the AVX2 loop.
+  static bool avx2_available();
+
   static constexpr int kGainSlots = 16;  ///< gains whose |K| and closed loops are cached
   static constexpr int kLoopSlots = 32;  ///< cached (gain, L) closed loops
 
@@ -338,6 +356,24 @@ class Propagator {
                const Eigen::Ref<const Eigen::VectorXd>& c,
                const Eigen::Ref<const Eigen::VectorXd>& r, const Inputs& input,
                Eigen::Ref<Eigen::VectorXd> out_mid, Eigen::Ref<Eigen::VectorXd> out_rad) const;
+  /// enclose() for run-time nx (above 8): the loop of enclose_loop_body, compiled for SSE2 and,
+  /// where the CPU has it, for AVX2 (wide_vectors()).
+  template <class Inputs>
+  void enclose_loop(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
+                    const double* c, const double* r, const Inputs& input, double* out_mid,
+                    double* out_rad) const;
+#if SCL_INTERVAL_AVX2_DISPATCH
+  template <class Inputs>
+  __attribute__((target("avx2"))) void enclose_loop_avx2(
+      const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
+      const double* c, const double* r, const Inputs& input, double* out_mid,
+      double* out_rad) const;
+#endif
+  template <class Inputs>
+  __attribute__((always_inline)) inline void enclose_loop_body(
+      const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
+      const double* c, const double* r, const Inputs& input, double* out_mid,
+      double* out_rad) const;
   template <int N, class Inputs>
   void enclose_fixed(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
                      const Eigen::Ref<const Eigen::VectorXd>& c,
@@ -380,6 +416,7 @@ class Propagator {
   std::vector<Eigen::Index> z_order_idx_;
   std::vector<unsigned char> z_boxed_;
   int last_reductions_{0};
+  bool wide_{false};  ///< enclose_loop uses its AVX2 build
 };
 
 // ---- hot path (inline so that every caller's allocation checks see it) ----
@@ -642,11 +679,42 @@ void Propagator::enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
     case 8: return enclose_fixed<8>(Mc, A1, A2, c, r, input, out_mid, out_rad);
     default: break;
   }
+  enclose_loop(Mc, A1, A2, c.data(), r.data(), input, out_mid.data(), out_rad.data());
+}
+
+template <class Inputs>
+void Propagator::enclose_loop(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
+                              const Eigen::MatrixXd& A2, const double* c, const double* r,
+                              const Inputs& input, double* out_mid, double* out_rad) const {
+#if SCL_INTERVAL_AVX2_DISPATCH
+  // Measured (callgrind, nx = 14, m = 4): 927 instructions per call against 1797.
+  if (wide_) return enclose_loop_avx2(Mc, A1, A2, c, r, input, out_mid, out_rad);
+#endif
+  enclose_loop_body(Mc, A1, A2, c, r, input, out_mid, out_rad);
+}
+
+#if SCL_INTERVAL_AVX2_DISPATCH
+template <class Inputs>
+__attribute__((target("avx2"))) void Propagator::enclose_loop_avx2(
+    const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
+    const double* c, const double* r, const Inputs& input, double* out_mid,
+    double* out_rad) const {
+  enclose_loop_body(Mc, A1, A2, c, r, input, out_mid, out_rad);
+}
+#endif
+
+// Elementwise over the rows (no sum across rows, each row's sum in the order of j, then of k):
+// the compiler's vectorisation over i, of any width, leaves every entry's operations unchanged.
+template <class Inputs>
+inline void Propagator::enclose_loop_body(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
+                                          const Eigen::MatrixXd& A2, const double* c,
+                                          const double* r, const Inputs& input, double* out_mid,
+                                          double* out_rad) const {
   const Eigen::Index n = nx_;
-  const double* __restrict cp = c.data();
-  const double* __restrict rp = r.data();
-  double* __restrict om = out_mid.data();
-  double* __restrict orad = out_rad.data();
+  const double* __restrict cp = c;
+  const double* __restrict rp = r;
+  double* __restrict om = out_mid;
+  double* __restrict orad = out_rad;
   for (Eigen::Index i = 0; i < n; ++i) om[i] = orad[i] = 0.0;
   double scale = 1.0;  // 1 + Σ(|c| + r) + Σμ + Σα, for the underflow term
   for (Eigen::Index j = 0; j < n; ++j) {

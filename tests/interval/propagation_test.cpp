@@ -1174,3 +1174,45 @@ TEST_CASE("step, policy_input, project and project_zonotope do not allocate", "[
   CHECK(zreductions > 0);
   CHECK(std::isfinite(total));
 }
+
+TEST_CASE("the AVX2 build of the run-time-size loop gives the SSE2 build's enclosures bit for bit",
+          "[interval]") {
+  // nx > 8 runs enclose_loop (the quadrotor's safe stages: 14); with wide_vectors() its AVX2
+  // build. Same operations per entry in the same order, so the tubes must be equal bit for bit,
+  // saturated or not, with model uncertainty and excitation.
+  if (!Propagator::avx2_available()) SKIP("no AVX2 on this CPU");
+  scl::Rng rng(26);
+  for (int trial = 0; trial < 40; ++trial) {
+    const Index nx = 9 + trial % 8, m = 1 + trial % 4;
+    const MatrixXd Bc = normal_matrix(rng, nx, m, 0.5), K = normal_matrix(rng, m, nx, 0.5);
+    const MatrixXd Tc = contraction(rng, nx, 0.95) + Bc * K;
+    const MatrixXd Tr = 1e-3 * normal_matrix(rng, nx, nx, 1.0).cwiseAbs();
+    const MatrixXd Br = 1e-3 * normal_matrix(rng, nx, m, 1.0).cwiseAbs();
+    const VectorXd x0 = normal_matrix(rng, nx, 1, 1.0);
+    const VectorXd r0 = 0.01 * normal_matrix(rng, nx, 1, 1.0).cwiseAbs();
+    const VectorXd em = normal_matrix(rng, m, 1, 0.05);
+    const VectorXd er = 0.1 * normal_matrix(rng, m, 1, 1.0).cwiseAbs();
+    const double bound = trial % 2 == 1 ? 0.5 * (K * x0).cwiseAbs().maxCoeff() + 1e-3 : kInf;
+    Propagator wide(nx, m, kHorizon), narrow(nx, m, kHorizon);
+    narrow.set_wide_vectors(false);
+    REQUIRE(wide.wide_vectors());
+    REQUIRE(!narrow.wide_vectors());
+    for (Propagator* p : {&wide, &narrow}) {
+      p->set_model({Tc, Tr, Bc, Br});
+      p->set_bounds(VectorXd::Constant(m, -bound), VectorXd::Constant(m, bound));
+    }
+    const auto all = [](int, const auto&, const auto&) { return true; };
+    REQUIRE(wide.project(K, em, er, x0, r0, kHorizon, all) == kHorizon);
+    REQUIRE(narrow.project(K, em, er, x0, r0, kHorizon, all) == kHorizon);
+    for (int j = 0; j <= kHorizon; ++j) {
+      CHECK(std::memcmp(wide.mid(j).data(), narrow.mid(j).data(), sizeof(double) * nx) == 0);
+      CHECK(std::memcmp(wide.rad(j).data(), narrow.rad(j).data(), sizeof(double) * nx) == 0);
+    }
+    VectorXd mw(nx), rw(nx), mn(nx), rn(nx);
+    const VectorXd u = normal_matrix(rng, m, 1, 1.0), ur = 0.1 * u.cwiseAbs();
+    wide.step(x0, r0, u, ur, mw, rw);
+    narrow.step(x0, r0, u, ur, mn, rn);
+    CHECK(std::memcmp(mw.data(), mn.data(), sizeof(double) * nx) == 0);
+    CHECK(std::memcmp(rw.data(), rn.data(), sizeof(double) * nx) == 0);
+  }
+}
