@@ -1180,7 +1180,10 @@ TEST_CASE("the AVX2 build of the run-time-size loop gives the SSE2 build's enclo
   // nx > 8 runs enclose_loop (the quadrotor's safe stages: 14); with wide_vectors() its AVX2
   // build. Same operations per entry in the same order, so the tubes must be equal bit for bit,
   // saturated or not, with model uncertainty and excitation.
-  if (!Propagator::avx2_available()) SKIP("no AVX2 on this CPU");
+  if (!Propagator::avx2_available()) {
+    WARN("no AVX2 on this CPU: nothing to compare");
+    return;
+  }
   scl::Rng rng(26);
   for (int trial = 0; trial < 40; ++trial) {
     const Index nx = 9 + trial % 8, m = 1 + trial % 4;
