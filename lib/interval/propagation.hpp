@@ -369,7 +369,8 @@ class Propagator {
       const double* c, const double* r, const Inputs& input, double* out_mid,
       double* out_rad) const;
 #endif
-  template <class Inputs>
+  /// N > 0: nx_ == N at compile time (the loop's trip counts constant); N == 0: nx_.
+  template <int N, class Inputs>
   __attribute__((always_inline)) inline void enclose_loop_body(
       const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
       const double* c, const double* r, const Inputs& input, double* out_mid,
@@ -690,7 +691,7 @@ void Propagator::enclose_loop(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& 
   // Measured (callgrind, nx = 14, m = 4): 927 instructions per call against 1797.
   if (wide_) return enclose_loop_avx2(Mc, A1, A2, c, r, input, out_mid, out_rad);
 #endif
-  enclose_loop_body(Mc, A1, A2, c, r, input, out_mid, out_rad);
+  enclose_loop_body<0>(Mc, A1, A2, c, r, input, out_mid, out_rad);
 }
 
 #if SCL_INTERVAL_AVX2_DISPATCH
@@ -699,18 +700,22 @@ __attribute__((target("avx2"))) void Propagator::enclose_loop_avx2(
     const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
     const double* c, const double* r, const Inputs& input, double* out_mid,
     double* out_rad) const {
-  enclose_loop_body(Mc, A1, A2, c, r, input, out_mid, out_rad);
+  // The quadrotor's nx = 14 with constant trip counts: in the projection the run-time-size
+  // AVX2 loop took 11.9e9 instructions of quadrotor/safe_curriculum_vi (seed 1) against 16.1e9
+  // for SSE2, while a constant-size microbenchmark of it takes half the SSE2 loop's.
+  if (nx_ == 14) return enclose_loop_body<14>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+  enclose_loop_body<0>(Mc, A1, A2, c, r, input, out_mid, out_rad);
 }
 #endif
 
 // Elementwise over the rows (no sum across rows, each row's sum in the order of j, then of k):
 // the compiler's vectorisation over i, of any width, leaves every entry's operations unchanged.
-template <class Inputs>
+template <int N, class Inputs>
 inline void Propagator::enclose_loop_body(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1,
                                           const Eigen::MatrixXd& A2, const double* c,
                                           const double* r, const Inputs& input, double* out_mid,
                                           double* out_rad) const {
-  const Eigen::Index n = nx_;
+  const Eigen::Index n = N > 0 ? N : nx_;
   const double* __restrict cp = c;
   const double* __restrict rp = r;
   double* __restrict om = out_mid;
