@@ -39,7 +39,8 @@ struct BenchCase {
   const char* label;
   const char* config;
   std::vector<std::string> sets;
-  double authors_rate;  ///< simulated s per wall s of the authors' Python code (issue figures; 0: none)
+  double authors_rate;  ///< simulated s per wall s of the authors' Python code (issue figures; 0:
+                        ///< none)
 };
 
 double simulated_seconds(const experiment::RunSpec& spec) {
@@ -69,15 +70,17 @@ void print_profile(const char* label, const experiment::StageProfile& p, double 
                    double total_s, double unprofiled_s, int seeds) {
   using P = experiment::StageProfile;
   const double steps = static_cast<double>(std::max<std::int64_t>(1, p.steps));
-  fmt::print("\n{} ({} seeds, {} steps): profiled {:.2f} us/step, unprofiled median {:.2f} us/step\n",
-             label, seeds, p.steps, 1e6 * total_s / steps, 1e6 * unprofiled_s / steps);
+  fmt::print(
+      "\n{} ({} seeds, {} steps): profiled {:.2f} us/step, unprofiled median {:.2f} us/step\n",
+      label, seeds, p.steps, 1e6 * total_s / steps, 1e6 * unprofiled_s / steps);
   fmt::print("  {:<38} {:>9} {:>7} {:>9} {:>10}\n", "part", "us/step", "share", "calls", "us/call");
   double accounted = 0.0;
   // calls < 0: not counted (the part runs about once a step).
   const auto row = [&](const std::string& name, double sec, std::int64_t calls, bool top) {
     if (top) accounted += sec;
     const std::string c = calls >= 0 ? fmt::format("{}", calls) : "";
-    const std::string per = calls > 0 ? fmt::format("{:.2f}", 1e6 * sec / static_cast<double>(calls)) : "";
+    const std::string per =
+        calls > 0 ? fmt::format("{:.2f}", 1e6 * sec / static_cast<double>(calls)) : "";
     fmt::print("  {:<38} {:>9.3f} {:>6.1f}% {:>9} {:>10}\n", name, 1e6 * sec / steps,
                100.0 * sec / total_s, c, per);
   };
@@ -85,10 +88,13 @@ void print_profile(const char* label, const experiment::StageProfile& p, double 
   const auto calls = [&](P::Part i) { return p.calls[i]; };
   row("environment", part(P::kEnvironment), -1, true);
   row("agent act + cost", part(P::kAgentAct), -1, true);
-  row("agent statistics (observe, no update)", part(P::kAgentStatistics), calls(P::kAgentStatistics), true);
+  row("agent statistics (observe, no update)", part(P::kAgentStatistics),
+      calls(P::kAgentStatistics), true);
   row("agent updates (observe, attempted)", part(P::kAgentUpdate), calls(P::kAgentUpdate), true);
-  row("identifier (observe and solve)", part(P::kIdentifier) - p.handoff_seconds, calls(P::kIdentifier), true);
-  row(fmt::format("model handoff ({} model gains)", p.model_gains), p.handoff_seconds, p.handoffs, true);
+  row("identifier (observe and solve)", part(P::kIdentifier) - p.handoff_seconds,
+      calls(P::kIdentifier), true);
+  row(fmt::format("model handoff ({} model gains)", p.model_gains), p.handoff_seconds, p.handoffs,
+      true);
   const double search = p.filter.search_seconds, prop = p.filter.propagation_seconds;
   row("filter", part(P::kFilter), -1, true);
   row("  decision (outside searches)", part(P::kFilter) - search, -1, false);
@@ -109,12 +115,16 @@ void add_bench_command(CLI::App& app, Globals& globals) {
   auto seeds = std::make_shared<int>(5);
   auto sets = std::make_shared<std::vector<std::string>>();
   auto profile = std::make_shared<bool>(false);
-  CLI::App* cmd = app.add_subcommand("bench", "benchmark: simulated seconds per wall second, one thread");
-  cmd->add_option("--repeats", *repeats, "timed repetitions per case (median reported)")->check(CLI::Range(1, 1000));
-  cmd->add_option("--seeds", *seeds, "seeds per case, run back to back (1..N)")->check(CLI::Range(1, 1000));
-  cmd->add_option("--set", *sets,
-                  "override a value of the msd/safe_curriculum cases (yaml.path=value, repeatable), "
-                  "applied before each case's own overrides");
+  CLI::App* cmd =
+      app.add_subcommand("bench", "benchmark: simulated seconds per wall second, one thread");
+  cmd->add_option("--repeats", *repeats, "timed repetitions per case (median reported)")
+      ->check(CLI::Range(1, 1000));
+  cmd->add_option("--seeds", *seeds, "seeds per case, run back to back (1..N)")
+      ->check(CLI::Range(1, 1000));
+  cmd->add_option(
+      "--set", *sets,
+      "override a value of the msd/safe_curriculum cases (yaml.path=value, repeatable), "
+      "applied before each case's own overrides");
   cmd->add_flag("--profile", *profile,
                 "then run every case once more with per-part timers and print where the time goes");
   cmd->callback([repeats, seeds, sets, profile, &globals]() {
@@ -123,20 +133,26 @@ void add_bench_command(CLI::App& app, Globals& globals) {
         {"msd/curriculum", "msd/curriculum", {}, 7.0},
         {"msd/curriculum_noise", "msd/curriculum_noise", {}, 7.0},
         {"msd/safe_curriculum", "msd/safe_curriculum", {}, 0.33},
-        {"  filter off, sysid on", "msd/safe_curriculum",
-         {"defaults.safety={type: none}", "defaults.sysid.enabled=true"}, 0.0},
+        {"  filter off, sysid on",
+         "msd/safe_curriculum",
+         {"defaults.safety={type: none}", "defaults.sysid.enabled=true"},
+         0.0},
         {"  filter and sysid off", "msd/safe_curriculum", {"defaults.safety={type: none}"}, 0.0},
         {"  zonotope sets", "msd/safe_curriculum", {"defaults.safety.sets=zonotope"}, 0.0},
         {"quadrotor/safe VI", "quadrotor/safe_curriculum_vi", {}, 0.0},
-        {"  zonotope sets", "quadrotor/safe_curriculum_vi",
-         {"stages[1].safety.sets=zonotope", "stages[2].safety.sets=zonotope"}, 0.0}};
-    const auto dir = std::filesystem::temp_directory_path() / fmt::format("scl-bench-{}", ::getpid());
+        {"  zonotope sets",
+         "quadrotor/safe_curriculum_vi",
+         {"stages[1].safety.sets=zonotope", "stages[2].safety.sets=zonotope"},
+         0.0}};
+    const auto dir =
+        std::filesystem::temp_directory_path() / fmt::format("scl-bench-{}", ::getpid());
     std::filesystem::create_directories(dir);
     fmt::print("{} seeds per case, median of {} repetitions, one thread\n", *seeds, *repeats);
-    fmt::print("{:<22} {:>8} {:>11} {:>13} {:>13} {:>11} {:>9} {:>11}\n", "case", "sim [s]", "wall [ms]",
-               "sim-s/wall-s", "sim-s/cpu-s", "no-record", "rec cost", "vs authors");
+    fmt::print("{:<22} {:>8} {:>11} {:>13} {:>13} {:>11} {:>9} {:>11}\n", "case", "sim [s]",
+               "wall [ms]", "sim-s/wall-s", "sim-s/cpu-s", "no-record", "rec cost", "vs authors");
     for (auto& c : cases)
-      if (std::string(c.config) == "msd/safe_curriculum") c.sets.insert(c.sets.begin(), sets->begin(), sets->end());
+      if (std::string(c.config) == "msd/safe_curriculum")
+        c.sets.insert(c.sets.begin(), sets->begin(), sets->end());
     if (!sets->empty()) {
       fmt::print("overrides of the msd/safe_curriculum cases:");
       for (const auto& s : *sets) fmt::print(" --set {}", s);
@@ -173,31 +189,40 @@ void add_bench_command(CLI::App& app, Globals& globals) {
       const Timing t{median(wall[ci]), median(cpu[ci]), median(wall_no_io[ci])};
       timings.push_back(t);
       const double sim = simulated_seconds(specs[ci]) * *seeds;
-      const std::string authors = c.authors_rate > 0 ? fmt::format("{:.0f}x", (sim / t.wall) / c.authors_rate) : "";
-      fmt::print("{:<22} {:>8.0f} {:>11.1f} {:>13.0f} {:>13.0f} {:>11.0f} {:>8.2f}x {:>11}\n", c.label, sim,
-                 1e3 * t.wall, sim / t.wall, sim / t.cpu, sim / t.wall_no_io, t.wall / t.wall_no_io, authors);
+      const std::string authors =
+          c.authors_rate > 0 ? fmt::format("{:.0f}x", (sim / t.wall) / c.authors_rate) : "";
+      fmt::print("{:<22} {:>8.0f} {:>11.1f} {:>13.0f} {:>13.0f} {:>11.0f} {:>8.2f}x {:>11}\n",
+                 c.label, sim, 1e3 * t.wall, sim / t.wall, sim / t.cpu, sim / t.wall_no_io,
+                 t.wall / t.wall_no_io, authors);
     }
-    fmt::print("(sim-s/wall-s with HDF5 recording on; 'vs authors' divides by the authors' Python "
-               "figure quoted in the issue, not measured here)\n");
+    fmt::print(
+        "(sim-s/wall-s with HDF5 recording on; 'vs authors' divides by the authors' Python "
+        "figure quoted in the issue, not measured here)\n");
     const Timing& with = timings[3];
     const Timing& sysid_only = timings[4];
     const Timing& neither = timings[5];
-    fmt::print("SHERPA cost: msd/safe_curriculum takes {:.2f}x the wall time ({:.2f}x the CPU time) of the same "
-               "config with the filter off and its identifier still on\n",
-               with.wall / sysid_only.wall, with.cpu / sysid_only.cpu);
-    fmt::print("SHERPA + identifier cost: {:.2f}x the wall time ({:.2f}x the CPU time) of the same config with "
-               "both off (the identifier alone: {:.2f}x)\n",
-               with.wall / neither.wall, with.cpu / neither.cpu, sysid_only.wall / neither.wall);
+    fmt::print(
+        "SHERPA cost: msd/safe_curriculum takes {:.2f}x the wall time ({:.2f}x the CPU time) of "
+        "the same "
+        "config with the filter off and its identifier still on\n",
+        with.wall / sysid_only.wall, with.cpu / sysid_only.cpu);
+    fmt::print(
+        "SHERPA + identifier cost: {:.2f}x the wall time ({:.2f}x the CPU time) of the same config "
+        "with "
+        "both off (the identifier alone: {:.2f}x)\n",
+        with.wall / neither.wall, with.cpu / neither.cpu, sysid_only.wall / neither.wall);
     // Interval against zonotope projections, measured in this run (issue 17).
     const Timing& msd_zono = timings[6];
     const Timing& quad_int = timings[7];
     const Timing& quad_zono = timings[8];
-    fmt::print("zonotope sets cost: msd/safe_curriculum {:.2f}x the wall time ({:.2f}x the CPU time) of "
-               "interval sets; quadrotor/safe_curriculum_vi {:.2f}x ({:.2f}x)\n",
-               msd_zono.wall / with.wall, msd_zono.cpu / with.cpu, quad_zono.wall / quad_int.wall,
-               quad_zono.cpu / quad_int.cpu);
+    fmt::print(
+        "zonotope sets cost: msd/safe_curriculum {:.2f}x the wall time ({:.2f}x the CPU time) of "
+        "interval sets; quadrotor/safe_curriculum_vi {:.2f}x ({:.2f}x)\n",
+        msd_zono.wall / with.wall, msd_zono.cpu / with.cpu, quad_zono.wall / quad_int.wall,
+        quad_zono.cpu / quad_int.cpu);
     if (*profile) {
-      fmt::print("\nprofile: one more pass per case (each seed once), per-part steady-clock timers on\n");
+      fmt::print(
+          "\nprofile: one more pass per case (each seed once), per-part steady-clock timers on\n");
       for (std::size_t ci = 0; ci < n_cases; ++ci) {
         auto& spec = specs[ci];
         experiment::StageProfile prof;
