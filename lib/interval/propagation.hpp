@@ -351,8 +351,10 @@ class Propagator {
   template <int N>
   void rebuild_columns(const GainSlot& g, std::uint64_t mask, LoopSlot* out) const;
   /// m̂ and rad' from the box [c ± r], the closed-loop matrices and the input rows (proof 3–4).
+  /// Not inlined into project(): inlined, it pushed presaturation_rows, input_rows and the
+  /// visits out of project() (callgrind, msd/safe_curriculum: Sherpa::filter +13 %).
   template <class Inputs>
-  void enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
+  __attribute__((noinline)) void enclose(const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
                const Eigen::Ref<const Eigen::VectorXd>& c,
                const Eigen::Ref<const Eigen::VectorXd>& r, const Inputs& input,
                Eigen::Ref<Eigen::VectorXd> out_mid, Eigen::Ref<Eigen::VectorXd> out_rad) const;
