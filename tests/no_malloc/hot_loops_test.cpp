@@ -456,27 +456,34 @@ TEST_CASE("stage runner: the step loop with recording, for every config", "[no_m
   // The production logger path: debug messages (rejected epochs) are filtered, not formatted.
   spdlog::default_logger_raw()->set_level(spdlog::level::warn);
   // Every config as shipped, and the MSD safe curriculum with the instrumental identifier.
-  std::vector<std::pair<fs::path, std::vector<std::string>>> cases;
-  for (const fs::path& file : configs) cases.push_back({file, {}});
+  // Last, the MSD safe curriculum with the per-part profile on (scl bench --profile: the stage
+  // runner's timed loop and the filter's and handoff's timers).
+  struct Case {
+    fs::path file;
+    std::vector<std::string> sets;
+    bool profiled;
+  };
+  std::vector<Case> cases;
+  for (const fs::path& file : configs) cases.push_back({file, {}, false});
   cases.push_back({fs::path(SCL_SOURCE_DIR) / "configs/msd/safe_curriculum.yaml",
-                   {"defaults.sysid.estimator=instrumental"}});
+                   {"defaults.sysid.estimator=instrumental"}, false});
+  cases.push_back({fs::path(SCL_SOURCE_DIR) / "configs/msd/safe_curriculum.yaml", {}, true});
   // The model-based learner (its Riccati solve allocates and is bracketed by model_solve), with
   // and without SHERPA; the all-data least squares with sweeps: auto on a noise-free config.
   cases.push_back({fs::path(SCL_SOURCE_DIR) / "configs/msd/safe_curriculum.yaml",
-                   {"defaults.agent.algorithm=model_based"}});
+                   {"defaults.agent.algorithm=model_based"}, false});
   cases.push_back({fs::path(SCL_SOURCE_DIR) / "configs/msd/curriculum_noise.yaml",
-                   {"defaults.agent.algorithm=model_based"}});
+                   {"defaults.agent.algorithm=model_based"}, false});
   cases.push_back({fs::path(SCL_SOURCE_DIR) / "configs/msd/curriculum.yaml",
-                   {"defaults.agent.estimator=all_data"}});
-  // Every record level (issue 25): the decimated and summary recorders skip rows, never
-  // allocate them.
+                   {"defaults.agent.estimator=all_data"}, false});
+  // Every record level: the decimated and summary recorders skip rows, never allocate them.
   scl::experiment::RecordSpec decimated, summary;
   decimated.level = scl::experiment::RecordLevel::kDecimated;
   decimated.every = 7;
   summary.level = scl::experiment::RecordLevel::kSummary;
   const scl::experiment::RecordSpec levels[] = {scl::experiment::RecordSpec{}, decimated, summary};
   for (const scl::experiment::RecordSpec& level : levels)
-  for (const auto& [file, sets] : cases) {
+  for (const auto& [file, sets, profiled] : cases) {
     scl::experiment::RunSpec spec = scl::config::load_file(file.string(), sets);
     // Short stages keep the test fast (also under the sanitizers), long enough for several
     // kernel updates, the first identified model and the safety filter's decisions.
@@ -522,9 +529,17 @@ TEST_CASE("stage runner: the step loop with recording, for every config", "[no_m
       }
       expected_steps += rec.steps - (rec.metrics.diverged ? 2 : 1);
     };
+    scl::experiment::StageProfile profile;
+    if (profiled) opts.profile = &profile;
     const scl::experiment::RunRecord record = scl::experiment::run(spec, "test", opts);
     INFO(file.string() << (sets.empty() ? "" : " --set " + sets.front()) << " record "
-                       << scl::experiment::to_string(level.level));
+                       << scl::experiment::to_string(level.level)
+                       << (profiled ? " (profiled)" : ""));
+    if (profiled) {
+      CHECK(profile.steps > 0);
+      CHECK(profile.filter.projections > 0);
+      CHECK(profile.handoffs > 0);
+    }
     CHECK(window.eigen == 0);
     CHECK(window.news == 0);
     CHECK(ended_open == 0);
