@@ -114,19 +114,10 @@ void add_bench_command(CLI::App& app, Globals& globals) {
   auto repeats = std::make_shared<int>(3);
   auto seeds = std::make_shared<int>(5);
   auto sets = std::make_shared<std::vector<std::string>>();
-<<<<<<< HEAD
-  CLI::App* cmd = app.add_subcommand("bench", "benchmark: simulated seconds per wall second, one thread");
-  cmd->footer("Example: scl bench --repeats 3 --seeds 2");
-  cmd->add_option("--repeats", *repeats, "timed repetitions per case (median reported)")->check(CLI::Range(1, 1000));
-  cmd->add_option("--seeds", *seeds, "seeds per case, run back to back (1..N)")->check(CLI::Range(1, 1000));
-  cmd->add_option("--set", *sets,
-                  "override a value of the msd/safe_curriculum cases (yaml.path=value, repeatable), "
-                  "applied before each case's own overrides");
-  cmd->callback([repeats, seeds, sets, &globals]() {
-=======
   auto profile = std::make_shared<bool>(false);
   CLI::App* cmd =
       app.add_subcommand("bench", "benchmark: simulated seconds per wall second, one thread");
+  cmd->footer("Example: scl bench --repeats 3 --seeds 2 --profile");
   cmd->add_option("--repeats", *repeats, "timed repetitions per case (median reported)")
       ->check(CLI::Range(1, 1000));
   cmd->add_option("--seeds", *seeds, "seeds per case, run back to back (1..N)")
@@ -138,7 +129,6 @@ void add_bench_command(CLI::App& app, Globals& globals) {
   cmd->add_flag("--profile", *profile,
                 "then run every case once more with per-part timers and print where the time goes");
   cmd->callback([repeats, seeds, sets, profile, &globals]() {
->>>>>>> issue-26
     std::vector<BenchCase> cases = {
         {"msd/flat_online", "msd/flat_online", {}, 2.3},
         {"msd/curriculum", "msd/curriculum", {}, 7.0},
