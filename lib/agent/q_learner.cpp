@@ -457,6 +457,38 @@ UpdateOutcome QLearner::observe_all_data(const Eigen::Ref<const Eigen::VectorXd>
   return solve_all_data();
 }
 
+namespace {
+// The columns of the first b rows of `buf` (Rows = b, or Eigen::Dynamic) as vectors.
+template <int Rows>
+using FoldColumn = Eigen::Map<Eigen::Matrix<double, Rows, 1>>;
+
+template <int Rows>
+void fold_householder(Eigen::MatrixXd& R, Eigen::MatrixXd& buf, Eigen::Index b,
+                      Eigen::VectorXd& u_store) {
+  const Eigen::Index N = R.cols(), ld = buf.rows();
+  FoldColumn<Rows> u(u_store.data(), b);
+  for (Eigen::Index j = 0; j < N; ++j) {
+    FoldColumn<Rows> bj(buf.data() + j * ld, b);
+    const double xb2 = bj.squaredNorm();
+    if (xb2 == 0.0) continue;
+    const double x0 = R(j, j);
+    const double norm = std::sqrt(x0 * x0 + xb2);
+    const double beta = x0 >= 0.0 ? -norm : norm;
+    const double v0 = x0 - beta;
+    const double tau = -v0 / beta;
+    u = bj / v0;
+    R(j, j) = beta;
+    bj.setZero();
+    for (Eigen::Index k = j + 1; k < N; ++k) {
+      FoldColumn<Rows> bk(buf.data() + k * ld, b);
+      const double w = tau * (R(j, k) + u.dot(bk));
+      R(j, k) -= w;
+      bk -= w * u;
+    }
+  }
+}
+}  // namespace
+
 // Householder reflections that zero the buffered rows B against R's diagonal, column by column
 // (the QR factorisation of [R; B] that keeps R's triangle): for column j, x = [R_jj; B_:j],
 // β = −sign(R_jj)‖x‖, u = [1; B_:j/(R_jj − β)], τ = (β − R_jj)/β, applied to the columns
@@ -473,26 +505,12 @@ void QLearner::fold_rows() {
     for (Eigen::Index i = 0; i < b; ++i)
       B.row(i) *= std::pow(options_.forgetting, 0.5 * static_cast<double>(b - 1 - i));
   }
-  auto u = fold_u_.head(b);
-  for (Eigen::Index j = 0; j < nsq_; ++j) {
-    auto bj = B.col(j);
-    const double xb2 = bj.squaredNorm();
-    if (xb2 == 0.0) continue;
-    const double x0 = Rf_(j, j);
-    const double norm = std::sqrt(x0 * x0 + xb2);
-    const double beta = x0 >= 0.0 ? -norm : norm;
-    const double v0 = x0 - beta;
-    const double tau = -v0 / beta;
-    u = bj / v0;
-    Rf_(j, j) = beta;
-    bj.setZero();
-    for (Eigen::Index k = j + 1; k < nsq_; ++k) {
-      auto bk = B.col(k);
-      const double w = tau * (Rf_(j, k) + u.dot(bk));
-      Rf_(j, k) -= w;
-      bk -= w * u;
-    }
-  }
+  // A full buffer with the row count fixed at compile time (unrolled, vectorised dot products
+  // and updates of its columns); a partial one (before a solve) with a dynamic count.
+  if (b == kFoldRows)
+    fold_householder<kFoldRows>(Rf_, rowbuf_, b, fold_u_);
+  else
+    fold_householder<Eigen::Dynamic>(Rf_, rowbuf_, b, fold_u_);
 }
 
 // The relative residual of the VI regression at the kernel the update started from (g_ holds

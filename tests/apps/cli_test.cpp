@@ -472,13 +472,13 @@ TEST_CASE("a diverged stage is marked diverged in summary.csv and the summary li
         "fss_unfiltered,fss_certified,diverged,sim_time,updates_accepted,rejected_rank_deficient,"
         "rejected_ill_conditioned,rejected_non_finite,rejected_singular_H_uu,"
         "rejected_indefinite_H_uu,filter_approve,filter_suggest,filter_backup,filter_last_resort,"
-        "config");
+        "cost_suboptimality,config");
   int rows = 0;
   while (std::getline(in, line)) {
     std::vector<std::string> f;
     std::stringstream ss(line);
     for (std::string c; std::getline(ss, c, ',');) f.push_back(c);
-    REQUIRE(f.size() == 23);
+    REQUIRE(f.size() == 24);
     CHECK(f[10] == "1");                 // diverged
     CHECK(std::stod(f[11]) < 20.0);     // sim_time: the stage ended early
     CHECK(std::stod(f[11]) > 0.0);
@@ -574,7 +574,7 @@ TEST_CASE("stats reports the filter's certified share per stage with an interval
     std::vector<std::string> f;
     std::stringstream ss(line);
     for (std::string c; std::getline(ss, c, ',');) f.push_back(c);
-    REQUIRE(f.size() == 23);
+    REQUIRE(f.size() == 24);
     const int stage = std::stoi(f[1]);
     const std::int64_t modes[4] = {std::stoll(f[18]), std::stoll(f[19]), std::stoll(f[20]),
                                    std::stoll(f[21])};

@@ -338,7 +338,7 @@ TEST_CASE("merge of 4 shards totalling 30000 rows equals the unsharded summary",
       "fss_unfiltered,fss_certified,diverged,sim_time,updates_accepted,rejected_rank_deficient,"
       "rejected_ill_conditioned,rejected_non_finite,rejected_singular_H_uu,"
       "rejected_indefinite_H_uu,filter_approve,filter_suggest,filter_backup,filter_last_resort,"
-      "config\n";
+      "cost_suboptimality,config\n";
   std::string all = header;
   std::vector<std::string> shards(4, header);
   for (int seed = 1; seed <= 10000; ++seed)
@@ -346,12 +346,12 @@ TEST_CASE("merge of 4 shards totalling 30000 rows equals the unsharded summary",
       char line[512];
       std::snprintf(line, sizeof line,
                     "%d,%d,%d,%.10g,%d,%.10g,%.6f,%d,%d,%d,%d,%.10g,%d,%d,%d,%d,%d,%d,%d,%d,%d,%d,"
-                    "curriculum\n",
+                    "%.10g,curriculum\n",
                     seed, stage, (seed + stage) % 3 != 0, 1.0 / seed, seed % 7,
                     0.001 * stage + 1e-6 * seed, 0.5, seed % 11, seed % 5, seed % 2,
                     seed % 13 == 0, 50.0 - (seed % 13 == 0 ? 0.01 * (seed % 100) : 0.0),
                     seed % 17, seed % 3, seed % 4, seed % 6, seed % 8, seed % 9, 4000 + seed,
-                    seed % 19, seed % 23, seed % 29 + stage);
+                    seed % 19, seed % 23, seed % 29 + stage, 1e-3 * seed + stage);
       all += line;
       shards[static_cast<std::size_t>((seed - 1) / 2500)] += line;
     }
@@ -379,7 +379,8 @@ TEST_CASE("merge of 4 shards totalling 30000 rows equals the unsharded summary",
               "','r'); sys.exit(0 if f['seed'].shape == (30000,) and f['config'][29999] == "
               "b'curriculum' and f['filter_last_resort'][29999] == 10000 % 29 + 2 and "
               "f['rejected_indefinite_H_uu'][0] == 1 else 1)\"") == 0);
-  // A shard of an earlier version (13 columns) merges with the others; its new columns are 0.
+  // A shard of an earlier version (13 columns) merges with the others; its new columns are 0
+  // (cost_suboptimality NaN).
   const fs::path old_shard = dir / "old";
   fs::create_directories(old_shard);
   write_file(old_shard / "summary.csv",
@@ -391,7 +392,7 @@ TEST_CASE("merge of 4 shards totalling 30000 rows equals the unsharded summary",
   INFO(c.output);
   REQUIRE(c.code == 0);
   const std::string merged = read_file(dir / "c" / "summary.csv");
-  CHECK(merged.find("\n20001,0,1,0.5,0,0.1,0.200000,4,1,1,0,50,0,0,0,0,0,0,0,0,0,0,curriculum\n") !=
+  CHECK(merged.find("\n20001,0,1,0.5,0,0.1,0.200000,4,1,1,0,50,0,0,0,0,0,0,0,0,0,0,nan,curriculum\n") !=
         std::string::npos);
 }
 

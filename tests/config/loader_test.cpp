@@ -773,7 +773,7 @@ TEST_CASE("rule: agent inputs, algorithm, discount, sample factor, initial kerne
                   "stages[0].agent.inputs: expected a non-empty list");
   REQUIRE_REJECTS(
       with("    agent: {algorithm: sarsa}\n"),
-      "cfg/t.yaml:14:24: stages[0].agent.algorithm: expected one of vi, pi, got \"sarsa\"");
+      "cfg/t.yaml:14:24: stages[0].agent.algorithm: expected one of vi, pi, model_based, got \"sarsa\"");
   REQUIRE_REJECTS(with("    agent: {discount: 0}\n"),
                   "cfg/t.yaml:14:23: stages[0].agent.discount: expected a number in (0, 1], got 0");
   REQUIRE_REJECTS(with("    agent: {discount: 1.01}\n"),

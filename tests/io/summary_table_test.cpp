@@ -113,7 +113,7 @@ TEST_CASE("summary.csv of earlier versions (7, 9, 11 and 13 columns) is read; ot
     f << io::kSummaryHeader << "\n1,0,1,0.5,0,0.1,0.2,4,1,flat\n";
   }
   CHECK_THROWS_WITH(io::read_summary_csv(path),
-                    Catch::Matchers::Contains("expected 23 columns (or 7, 9, 11 or 13 of earlier versions), got 10"));
+                    Catch::Matchers::Contains("expected 24 columns (or 7, 9, 11, 13 or 23 of earlier versions), got 10"));
   {
     std::ofstream f(path);  // one column short of the current form
     f << io::kSummaryHeader << "\n1,0,1,0.5,0,0.1,0.2,4,1,1,0,50,1,0,0,0,0,0,0,0,0,flat\n";

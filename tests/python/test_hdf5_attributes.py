@@ -62,7 +62,8 @@ class Attributes(unittest.TestCase):
         self.assertEqual(g["kernel/K"].shape[2], len(names(g["kernel/K"].attrs["columns"])))
         legend = names(g["kernel/status"].attrs["legend"])
         self.assertEqual(legend, ["collecting", "accepted", "rank_deficient", "ill_conditioned",
-                                  "non_finite", "singular_H_uu", "indefinite_H_uu"])
+                                  "non_finite", "singular_H_uu", "indefinite_H_uu",
+                                  "no_riccati_solution"])
         self.assertTrue(set(g["kernel/status"][()].tolist()) <= set(range(len(legend))))
         definition = text(g["cost"].attrs["definition"])
         self.assertIn("x_meas", definition)

@@ -1,4 +1,4 @@
-# expect: stages[0].agent.algorithm: expected one of vi, pi, got "q"
+# expect: stages[0].agent.algorithm: expected one of vi, pi, model_based, got "q"
 stages:
   - dt: 0.01
     duration: 10
