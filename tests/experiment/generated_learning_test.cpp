@@ -185,7 +185,8 @@ TEST_CASE("generated unstable plants with measurement noise 1e-3: default and mo
   CHECK(median(mb.error) <= 2e-2);
   CHECK(count_at_most(mb.error, 0.5 - 1e-12) == kPlants);
   // The model-free default (least squares, one sweep per update under noise): measured median
-  // 0.15 with 13 of 30 plants >= 0.5. The target of median <= 5e-2 is not met; this bounds it
-  // against regression only.
-  CHECK(median(def.error) <= 0.2);
+  // 0.068 with 7 of 30 plants >= 0.5. The target (median <= 5e-2, at most 1 plant >= 0.5) is not
+  // met; this bounds it against regression only.
+  CHECK(median(def.error) <= 0.1);
+  CHECK(kPlants - count_at_most(def.error, 0.5 - 1e-12) <= 8);
 }
