@@ -74,7 +74,8 @@ StageMemory estimate_stage_memory(const StageSpec& stage) {
                                                : updates * 20.0;
   }
   // Identification rows every record_every steps: [vec(A) vec(B) vec(F)] estimate and bound.
-  const bool identifies = sherpa != nullptr || stage.sysid.enabled;
+  const bool identifies = sherpa != nullptr || stage.sysid.enabled ||
+                          stage.learner.algorithm == agent::Algorithm::kModelBased;
   double working = 0.0;
   if (identifies) {
     const double params = n * (n + m) + p * p;
@@ -103,6 +104,10 @@ StageMemory estimate_stage_memory(const StageSpec& stage) {
     // G and M (columns x features of X').
     const double fx = static_cast<double>(agent::feature_count(static_cast<Eigen::Index>(nx)));
     working += 8.0 * (5 * columns * columns + 3 * columns * fx + 10 * columns);
+    // Least squares keeps R (N x N, N = columns + fx + 1, where the others keep A1 and A2), its
+    // 32-row buffer and the affine sweep's columns x fx matrix.
+    if (stage.learner.instrument == agent::Instrument::kNone)
+      working += 8.0 * (fx * fx + 2 * columns * fx + 33 * (columns + fx + 1));
     if (stage.learner.instrument == agent::Instrument::kLagged2sls) {
       // 2SLS: q instruments; A1, A2, the system and its QR get q rows, plus Σψψᵀ and its factor.
       const double q = static_cast<double>(
