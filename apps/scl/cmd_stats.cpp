@@ -42,6 +42,19 @@ double quantile(std::vector<double> v, double q) {
   return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
 }
 
+/// Quantile q of the non-NaN values, +∞ counted as the largest (a cost suboptimality is ∞ for a
+/// gain whose cost is unbounded); NaN if none.
+double quantile_with_inf(std::vector<double> v, double q) {
+  v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return std::isnan(x); }), v.end());
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  const double pos = q * static_cast<double>(v.size() - 1);
+  const auto lo = static_cast<std::size_t>(std::floor(pos));
+  const std::size_t hi = std::min(v.size() - 1, lo + 1);
+  if (std::isinf(v[hi])) return pos == static_cast<double>(lo) ? v[lo] : v[hi];
+  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
+}
+
 /// The share Σc/Σa of the runs' counts c_i of a_i, with a 95 % interval that treats runs (not
 /// steps, which are correlated within a run) as the independent units: the ratio estimator's
 /// standard error √(Σ (c_i − R a_i)² / (n (n − 1))) / ā, normal approximation, clipped to [0, 1].
@@ -152,7 +165,8 @@ void add_stats_command(CLI::App& app, Globals& globals) {
                  quantile(rmse, 0.5), quantile(rmse, 0.9), quantile(interv, 0.5), quantile(wall, 0.5), rejected_share,
                  cert.whole, format_share(cert), mode_shares,
                  subopt.empty() ? std::string("-")
-                                : fmt::format("{:.3g} ({:.3g})", quantile(subopt, 0.5), quantile(subopt, 0.9)));
+                                : fmt::format("{:.3g} ({:.3g})", quantile_with_inf(subopt, 0.5),
+                                              quantile_with_inf(subopt, 0.9)));
     }
     globals.exit_code = kOk;
   });
