@@ -449,11 +449,7 @@ UpdateOutcome QLearner::observe_all_data(const Eigen::Ref<const Eigen::VectorXd>
     psi_sq_.array() += psi_.array().square();
     ++samples_;
   }
-  const Eigen::Index period =
-      first_update_done_ && options_.update_every > 0 ? options_.update_every : rows_;
-  if (++filled_ < period) return {};
-  filled_ = 0;
-  first_update_done_ = true;
+  if (!update_due()) return {};
   return solve_all_data();
 }
 

@@ -169,9 +169,9 @@ class QLearner {
   /// finite with H_uu positive definite, as an estimated update is; otherwise keeps the kernel
   /// and says why. Does not allocate.
   UpdateOutcome accept_kernel(const Eigen::Ref<const Eigen::MatrixXd>& H);
-  /// Whether an update is due after this step's observe() (Algorithm::kModelBased: the all-data
-  /// schedule, the first after epoch_length() steps, then every update_every). Call once per
-  /// step. Does not allocate.
+  /// Whether an update is due at this step on the all-data schedule (the first after
+  /// epoch_length() steps, then every update_every): the all-data estimator's own clock, and the
+  /// model-based learner's (its caller asks once per step). Does not allocate.
   bool update_due();
 
  private:

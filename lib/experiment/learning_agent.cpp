@@ -420,19 +420,9 @@ Eigen::MatrixXd initial_second_moment(const Environment& env, const signal::Refe
 
 agent::UpdateOutcome LearningAgent::observe(const Eigen::Ref<const Eigen::VectorXd>& y, double cost,
                                             const Eigen::Ref<const Eigen::VectorXd>& y_next) {
-  if (model_based_) {
-    if (!learning_ || !learner_.update_due()) return {};
-    const agent::UpdateOutcome outcome = model_update();
-    if (outcome.updated()) {
-      agent::full_gain(task_, learner_.K(), supervisor_K_, K_full_);
-      if (!held_rows_.empty()) {
-        holding_ = true;
-        update_applied_gain();
-      }
-    }
-    return outcome;
-  }
-  const agent::UpdateOutcome outcome = learner_.observe(y, u_a_, cost, y_next);
+  if (model_based_ && (!learning_ || !learner_.update_due())) return {};
+  const agent::UpdateOutcome outcome =
+      model_based_ ? model_update() : learner_.observe(y, u_a_, cost, y_next);
   if (outcome.updated()) {
     agent::full_gain(task_, learner_.K(), supervisor_K_, K_full_);
     // A new gain is flown on the held inputs only once the filter would approve it again.
