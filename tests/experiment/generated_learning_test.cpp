@@ -6,6 +6,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -189,4 +191,66 @@ TEST_CASE("generated unstable plants with measurement noise 1e-3: default and mo
   // met; this bounds it against regression only.
   CHECK(median(def.error) <= 0.1);
   CHECK(kPlants - count_at_most(def.error, 0.5 - 1e-12) <= 8);
+}
+
+// Hidden survey (`test_experiment "[.survey]"`, about 20 s): the noisy plants above under every
+// model-free schedule and estimator scl offers, with the best of them per plant, beside the
+// model-based learner. It measures how far the σ = 1e-3 target for the model-free default
+// (median ≤ 5e-2, ≥ 0.5 on at most 5 % of plants) is from what any model-free choice reaches:
+// measured, even the per-plant best ends ≥ 0.5 on 4 of 30 plants (the strongly unstable ones),
+// while the model-based learner's worst is 0.049.
+TEST_CASE("generated plants with noise 1e-3: every model-free schedule, per plant",
+          "[.survey]") {
+  const auto gs = plants();
+  struct Variant {
+    const char* name;
+    void (*configure)(StageSpec*);
+  };
+  const Variant variants[] = {
+      {"ls, default", [](StageSpec*) {}},
+      {"ls, sweeps 1", [](StageSpec* s) { s->learner.sweeps = 1; }},
+      {"ls, sweeps 100", [](StageSpec* s) { s->learner.sweeps = 100; }},
+      {"ls, sweeps 10000", [](StageSpec* s) { s->learner.sweeps = 10000; }},
+      {"ls, every 10 steps",
+       [](StageSpec* s) {
+         s->learner.sweeps = 1;
+         s->learner.update_every = 10;
+       }},
+      {"ls, first after 10 epochs",
+       [](StageSpec* s) {
+         s->learner.sweeps = 1;
+         s->learner.sample_factor = 20.0;
+         s->learner.update_every = 20;
+       }},
+      {"lagged IV", [](StageSpec* s) { s->learner.instrument = agent::Instrument::kLagged; }},
+      {"2SLS", [](StageSpec* s) { s->learner.instrument = agent::Instrument::kLagged2sls; }},
+      {"epoch", [](StageSpec* s) { s->learner.estimator = agent::Estimator::kEpoch; }},
+  };
+  std::vector<Outcome> outcomes;
+  for (const Variant& v : variants)
+    outcomes.push_back(run_all(gs, Mode::kOffline, [&](StageSpec* s) {
+      s->noise.std = {1e-3};
+      v.configure(s);
+    }));
+  const Outcome mb = run_all(gs, Mode::kOffline, [](StageSpec* s) {
+    s->noise.std = {1e-3};
+    s->learner.algorithm = agent::Algorithm::kModelBased;
+  });
+  std::vector<double> best(gs.size(), std::numeric_limits<double>::infinity());
+  std::printf("%-28s %8s %6s\n", "variant", "median", ">=0.5");
+  for (std::size_t v = 0; v < outcomes.size(); ++v) {
+    for (std::size_t i = 0; i < gs.size(); ++i) best[i] = std::min(best[i], outcomes[v].error[i]);
+    std::printf("%-28s %8.3g %6d\n", variants[v].name, median(outcomes[v].error),
+                kPlants - count_at_most(outcomes[v].error, 0.5 - 1e-12));
+  }
+  std::printf("%-28s %8.3g %6d\n", "best model-free per plant", median(best),
+              kPlants - count_at_most(best, 0.5 - 1e-12));
+  std::printf("%-28s %8.3g %6d\n", "model_based", median(mb.error),
+              kPlants - count_at_most(mb.error, 0.5 - 1e-12));
+  for (std::size_t i = 0; i < gs.size(); ++i)
+    std::printf("plant %2zu (n %d, m %d, rightmost %.2f): best model-free %.3g, model-based %.3g\n",
+                i, static_cast<int>(gs[i].A.rows()), static_cast<int>(gs[i].B.cols()),
+                gs[i].rightmost, best[i], mb.error[i]);
+  // The model-based learner from the same data is the reference the survey is read against.
+  CHECK(count_at_most(mb.error, 0.5 - 1e-12) == kPlants);
 }
