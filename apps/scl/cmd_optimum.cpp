@@ -65,6 +65,7 @@ void add_optimum_command(CLI::App& app, Globals& globals) {
     fmt::print("{}", out);
     for (const auto& w : unstabilising_optimum_warnings(spec)) eprint("scl optimum: {}\n", w);
     for (const auto& w : unsafe_start_warnings(spec)) eprint("scl optimum: {}\n", w);
+    for (const auto& w : noisy_model_free_warnings(spec)) eprint("scl optimum: {}\n", w);
     globals.exit_code = kOk;
   });
 }

@@ -32,6 +32,7 @@ void add_validate_command(CLI::App& app, Globals& globals) {
     std::fflush(stdout);  // the resolved config first, then the warnings
     for (const auto& w : unstabilising_optimum_warnings(spec)) eprint("scl validate: {}\n", w);
     for (const auto& w : unsafe_start_warnings(spec)) eprint("scl validate: {}\n", w);
+    for (const auto& w : noisy_model_free_warnings(spec)) eprint("scl validate: {}\n", w);
     globals.exit_code = kOk;
   });
 }

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <variant>
 
@@ -76,6 +77,29 @@ std::vector<std::string> unsafe_start_warnings(const experiment::RunSpec& spec) 
           "(a gain or a prior model; docs/own-plant.md)",
           i, st.name, st.initial_kernel == experiment::NewEntries::kIdentity ? "I" : "0", sqrt_gamma * rho));
     }
+  }
+  return out;
+}
+
+std::vector<std::string> noisy_model_free_warnings(const experiment::RunSpec& spec) {
+  std::vector<std::string> out;
+  for (std::size_t i = 0; i < spec.stages.size(); ++i) {
+    const auto& st = spec.stages[i];
+    const auto& l = st.learner;
+    if (!l.learning || l.algorithm == agent::Algorithm::kModelBased) continue;
+    if (l.estimator == agent::Estimator::kAllData && l.instrument != agent::Instrument::kNone)
+      continue;
+    double sigma = 0.0;
+    for (double s : st.noise.std) sigma = std::max(sigma, std::abs(s));
+    if (!(sigma > 0.0)) continue;
+    out.push_back(fmt::format(
+        "warning: stage {} ({}): measurement noise (noise.std up to {:.3g}) with the model-free "
+        "{} estimator, which the noise biases: on 30 generated unstable plants at noise.std = "
+        "1e-3 it ends with a gain error of 0.5 or more on 8 (median 0.066), and no model-free "
+        "setting of scl does better than 4; agent.algorithm: model_based learns from the same "
+        "data to a median of 1.8e-3, none above 0.05 (docs/own-plant.md, \"Noisy "
+        "measurements\")",
+        i, st.name, sigma, l.estimator == agent::Estimator::kEpoch ? "epoch" : "least-squares"));
   }
   return out;
 }

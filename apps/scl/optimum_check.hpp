@@ -34,4 +34,11 @@ std::vector<std::string> unstabilising_optimum_warnings(const experiment::RunSpe
 /// previous stage's kernel are not judged (their start is learned).
 std::vector<std::string> unsafe_start_warnings(const experiment::RunSpec& spec);
 
+/// One message per learning stage with measurement noise (a noise.std > 0) whose learner is
+/// model-free least squares (`estimator: epoch`, or `all_data` with `instrument: none`): the
+/// noise in the regressors biases it, and on generated unstable plants it often ends far from K*
+/// (tests/experiment/generated_learning_test.cpp, "[.survey]"); the message points to
+/// `agent.algorithm: model_based`. The instrumental variants and model_based are not warned about.
+std::vector<std::string> noisy_model_free_warnings(const experiment::RunSpec& spec);
+
 }  // namespace scl::app

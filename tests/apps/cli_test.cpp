@@ -632,6 +632,31 @@ stages:
     CHECK(weak.output.find("the stated agent.initial_policy does not stabilise the true plant") !=
           std::string::npos);
   }
+  // Measurement noise with the model-free least-squares learner is warned about; the same stage
+  // with the model-based learner or 2SLS is not.
+  const std::string noisy = write_file(dir / "noisy.yaml", R"(name: noisy
+defaults:
+  noise: {std: 0.001}
+stages:
+  - name: lti
+    dt: 0.01
+    duration: 5
+    plant: {type: lti, A: [[1.0]], B: [[1.0]], states: [x0], inputs: [u0]}
+    agent: {discount: 0.999, initial_policy: {type: gain, K: [[3]]}}
+    task:
+      errors:
+        - {state: x0, weight: 1}
+)");
+  for (const std::string cmd : {"validate ", "optimum "}) {
+    const Result warned = run_stderr(cmd + noisy);
+    INFO(cmd << warned.output);
+    CHECK(warned.code == 0);
+    CHECK(warned.output.find("stage 0 (lti): measurement noise (noise.std up to 0.001) with the "
+                             "model-free least-squares estimator") != std::string::npos);
+    CHECK(warned.output.find("agent.algorithm: model_based") != std::string::npos);
+    CHECK(run_stderr(cmd + noisy + " --set 'stages[0].agent.algorithm=model_based'").output.empty());
+    CHECK(run_stderr(cmd + noisy + " --set 'stages[0].agent.instrument=lagged_2sls'").output.empty());
+  }
   // The resolved config keeps the start and loads back to the same config.
   const auto resolved = run("validate " + given);
   CHECK(resolved.output.find("initial_policy: {type: gain, inputs: [u0], states: [x0], K: [[3]]}") !=
