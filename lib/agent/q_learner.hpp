@@ -173,6 +173,12 @@ class QLearner {
   /// epoch_length() steps, then every update_every): the all-data estimator's own clock, and the
   /// model-based learner's (its caller asks once per step). Does not allocate.
   bool update_due();
+  /// Least squares on all data: whether full blocks of rows are folded into R by the AVX2 build
+  /// of the fold (on by default where the CPU has AVX2). Both builds add in the same order
+  /// (bitwise the same R); the switch is for the test that checks it.
+  bool wide_vectors() const { return wide_; }
+  void set_wide_vectors(bool on) { wide_ = on && avx2_available(); }
+  static bool avx2_available();
 
  private:
   bool derive_gain();
@@ -236,13 +242,15 @@ class QLearner {
   // the upper triangular R_ (N x N, N = nc + nfx + 1) with RᵀR = Σ w wᵀ, w = [φ(Z); 1; φ_x(X'); c]
   // (the triangle of a QR factorisation of the data matrix whose rows are the w's). Rows are
   // buffered (rowbuf_, kFoldRows of them) and folded in by structured Householder reflections,
-  // 2N² flops per row. Its blocks stand where the instrumental variants use their statistics:
+  // 2N² flops per row (full blocks of rows by an SSE2 or, where the CPU has it, an AVX2 build that
+  // add in the same fixed order: bitwise the same R on any x86-64). Its blocks stand where the instrumental variants use their statistics:
   // R11 for A1, R12 for A2, r13 for bc (the equations of the instrumental variants multiplied by
   // R11⁻ᵀ), so every rank and condition decision sees the data's condition, not its square.
   bool sqrt_form() const { return Rf_.size() > 0; }
   /// Folds the buffered rows into R_. Does not allocate.
   void fold_rows();
   static constexpr Eigen::Index kFoldRows = 32;
+  bool wide_{avx2_available()};
   Eigen::MatrixXd Rf_, rowbuf_;
   Eigen::MatrixXd sweep_M_;  ///< VI sweeps of full rank: h_{j+1} = h0 + γ c_j hc + γ M g_j
   Eigen::VectorXd sweep_h0_, sweep_hc_, sweep_lower_;

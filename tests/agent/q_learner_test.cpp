@@ -381,3 +381,45 @@ TEST_CASE("all-data least squares, noise-free, sweeps auto: one update reaches t
     }
   }
 }
+
+TEST_CASE("all-data least squares: the AVX2 build of the fold gives the default build's kernel "
+          "bit for bit",
+          "[agent]") {
+  // Full 32-row blocks are folded by the AVX2 build where the CPU has it; its sums are written
+  // in four fixed lanes, so both builds must agree exactly, noise-free and noisy, over many
+  // blocks and updates (a result may not depend on the machine that computed it).
+  if (!QLearner::avx2_available()) {
+    WARN("no AVX2 on this CPU: nothing to compare");
+    return;
+  }
+  const Eigen::Index nx = 5, m = 2;
+  const double gamma = 0.95;
+  for (const double noise : {0.0, 0.05}) {
+    Rng setup(77);
+    const Eigen::MatrixXd T = random_matrix(setup, nx, nx, 0.35);
+    const Eigen::MatrixXd B = random_matrix(setup, nx, m);
+    const Eigen::MatrixXd Q1 = random_spd(setup, nx);
+    const Eigen::MatrixXd R = random_spd(setup, m);
+    const Eigen::MatrixXd H0 = small_gain_kernel(setup, nx, m);
+    LearnerOptions opt;
+    opt.sweeps = 1;
+    QLearner wide(opt, nx, m, gamma, H0), narrow(opt, nx, m, gamma, H0);
+    REQUIRE(wide.wide_vectors());
+    narrow.set_wide_vectors(false);
+    REQUIRE(!narrow.wide_vectors());
+    Rng a(5), b(5);
+    int updates = 0;
+    for (int round = 0; round < 6; ++round) {
+      const std::int64_t steps = 7 * wide.epoch_length() + 13;  // partial blocks at the solves
+      const UpdateOutcome ow = feed_trajectory(wide, a, T, B, Q1, R, noise, steps);
+      const UpdateOutcome on = feed_trajectory(narrow, b, T, B, Q1, R, noise, steps);
+      INFO("noise " << noise << ", round " << round);
+      REQUIRE(ow.updated());
+      CHECK(on.status == ow.status);
+      CHECK((wide.H().array() == narrow.H().array()).all());
+      CHECK((wide.K().array() == narrow.K().array()).all());
+      ++updates;
+    }
+    CHECK(updates == 6);
+  }
+}
