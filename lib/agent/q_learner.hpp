@@ -242,10 +242,11 @@ class QLearner {
   // the upper triangular R_ (N x N, N = nc + nfx + 1) with RᵀR = Σ w wᵀ, w = [φ(Z); 1; φ_x(X'); c]
   // (the triangle of a QR factorisation of the data matrix whose rows are the w's). Rows are
   // buffered (rowbuf_, kFoldRows of them) and folded in by structured Householder reflections,
-  // 2N² flops per row (full blocks of rows by an SSE2 or, where the CPU has it, an AVX2 build that
-  // add in the same fixed order: bitwise the same R on any x86-64). Its blocks stand where the instrumental variants use their statistics:
-  // R11 for A1, R12 for A2, r13 for bc (the equations of the instrumental variants multiplied by
-  // R11⁻ᵀ), so every rank and condition decision sees the data's condition, not its square.
+  // 2N² flops per row (full blocks of rows by an SSE2 or, where the CPU has it, an AVX2 build
+  // that add in the same fixed order: bitwise the same R on any x86-64). Its blocks stand where
+  // the instrumental variants use their statistics: R11 for A1, R12 for A2, r13 for bc (the
+  // equations of the instrumental variants multiplied by R11⁻ᵀ), so every rank and condition
+  // decision sees the data's condition, not its square.
   bool sqrt_form() const { return Rf_.size() > 0; }
   /// Folds the buffered rows into R_. Does not allocate.
   void fold_rows();
