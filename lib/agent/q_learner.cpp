@@ -117,6 +117,8 @@ QLearner::QLearner(const LearnerOptions& options, Eigen::Index nx, Eigen::Index 
       A1_ = Eigen::MatrixXd::Zero(nq_, nc_);
       A2_ = Eigen::MatrixXd::Zero(nq_, nfx_);
       bc_ = Eigen::VectorXd::Zero(nq_);
+      ivbuf_psi_ = Eigen::MatrixXd::Zero(nq_, kFoldRows);
+      ivbuf_y_ = Eigen::MatrixXd::Zero(nc_ + nfx_ + 1, kFoldRows);
     }
     psi_sq_ = Eigen::VectorXd::Zero(nq_);
     if (options.algorithm == Algorithm::kValueIteration && max_sweeps_ > 1) {
@@ -437,21 +439,15 @@ UpdateOutcome QLearner::observe_all_data(const Eigen::Ref<const Eigen::VectorXd>
     ++samples_;
     if (++buffered_ == kFoldRows) fold_rows();
   } else if (usable) {
-    reg_.head(nf_) = phi_;
-    reg_(nf_) = 1.0;
-    if (options_.forgetting < 1.0) {
-      A1_ *= options_.forgetting;
-      A2_ *= options_.forgetting;
-      bc_ *= options_.forgetting;
-      psi_sq_ *= options_.forgetting;
-      if (Spp_.size() > 0) Spp_ *= options_.forgetting;
-    }
-    if (Spp_.size() > 0) Spp_.selfadjointView<Eigen::Lower>().rankUpdate(psi_);
-    A1_.noalias() += psi_ * reg_.transpose();
-    A2_.noalias() += psi_ * phix_.transpose();
-    bc_ += cost * psi_;
-    psi_sq_.array() += psi_.array().square();
+    // Buffered, added to the sums kFoldRows at a time (add_instrument_rows).
+    ivbuf_psi_.col(buffered_) = psi_;
+    auto y = ivbuf_y_.col(buffered_);
+    y.head(nf_) = phi_;
+    y(nf_) = 1.0;
+    y.segment(nc_, nfx_) = phix_;
+    y(nc_ + nfx_) = cost;
     ++samples_;
+    if (++buffered_ == kFoldRows) add_instrument_rows();
   }
   if (!update_due()) return {};
   return solve_all_data();
@@ -686,6 +682,114 @@ void QLearner::fold_rows() {
     fold_householder(Rf_, rowbuf_, b, fold_u_);
 }
 
+namespace {
+// acc(i, j) for i in [i0(j), rows), j < cols: for each buffered row k = 0 … b−1 in order,
+// acc ← acc·λ (with forgetting) then acc ← acc + x_k(i)·y_k(j): per entry the operations of
+// adding the rows one at a time (A *= λ; A += x yᵀ; Eigen's outer product and rank update also
+// form the product x_i·y_j and add it), so the sums are bitwise those of the per-row updates,
+// while each entry is loaded and stored once per block instead of once per row. Elementwise,
+// so any vector width gives the same result: the AVX2 build is chosen at run time.
+template <bool Lower, bool Forget>
+inline __attribute__((always_inline)) void add_outer_rows_body(
+    double* __restrict A, Eigen::Index lda, Eigen::Index rows, Eigen::Index cols,
+    const double* __restrict X, Eigen::Index ldx, const double* __restrict Y, Eigen::Index ldy,
+    Eigen::Index b, double lambda) {
+  constexpr Eigen::Index kBlock = 8;
+  for (Eigen::Index j = 0; j < cols; ++j) {
+    double* a = A + j * lda;
+    const Eigen::Index i0 = Lower ? j : 0;
+    Eigen::Index i = i0;
+    for (; i + kBlock <= rows; i += kBlock) {
+      double acc[kBlock];
+      for (Eigen::Index t = 0; t < kBlock; ++t) acc[t] = a[i + t];
+      for (Eigen::Index k = 0; k < b; ++k) {
+        const double y = Y[j + k * ldy];
+        const double* x = X + i + k * ldx;
+        for (Eigen::Index t = 0; t < kBlock; ++t) {
+          if (Forget) acc[t] *= lambda;
+          acc[t] += x[t] * y;
+        }
+      }
+      for (Eigen::Index t = 0; t < kBlock; ++t) a[i + t] = acc[t];
+    }
+    for (; i < rows; ++i) {
+      double acc = a[i];
+      for (Eigen::Index k = 0; k < b; ++k) {
+        if (Forget) acc *= lambda;
+        acc += X[i + k * ldx] * Y[j + k * ldy];
+      }
+      a[i] = acc;
+    }
+  }
+}
+
+template <bool Lower, bool Forget>
+void add_outer_rows_default(double* A, Eigen::Index lda, Eigen::Index rows, Eigen::Index cols,
+                            const double* X, Eigen::Index ldx, const double* Y, Eigen::Index ldy,
+                            Eigen::Index b, double lambda) {
+  add_outer_rows_body<Lower, Forget>(A, lda, rows, cols, X, ldx, Y, ldy, b, lambda);
+}
+
+#if SCL_AGENT_AVX2_DISPATCH
+template <bool Lower, bool Forget>
+__attribute__((target("avx2"))) void add_outer_rows_avx2(
+    double* A, Eigen::Index lda, Eigen::Index rows, Eigen::Index cols, const double* X,
+    Eigen::Index ldx, const double* Y, Eigen::Index ldy, Eigen::Index b, double lambda) {
+  add_outer_rows_body<Lower, Forget>(A, lda, rows, cols, X, ldx, Y, ldy, b, lambda);
+}
+#endif
+
+/// A (rows x cols, leading dimension lda; or its lower triangle) += the b buffered rows' x yᵀ
+/// (x the columns of X, y of Y), with forgetting λ per row.
+template <bool Lower>
+void add_outer_rows(double* A, Eigen::Index lda, Eigen::Index rows, Eigen::Index cols,
+                    const Eigen::MatrixXd& X, const double* Y, Eigen::Index ldy, Eigen::Index b,
+                    double lambda, bool wide) {
+  const bool forget = lambda < 1.0;
+  const double* x = X.data();
+  const Eigen::Index ldx = X.rows();
+#if SCL_AGENT_AVX2_DISPATCH
+  if (wide) {
+    if (forget)
+      return add_outer_rows_avx2<Lower, true>(A, lda, rows, cols, x, ldx, Y, ldy, b, lambda);
+    return add_outer_rows_avx2<Lower, false>(A, lda, rows, cols, x, ldx, Y, ldy, b, lambda);
+  }
+#else
+  (void)wide;
+#endif
+  if (forget)
+    return add_outer_rows_default<Lower, true>(A, lda, rows, cols, x, ldx, Y, ldy, b, lambda);
+  add_outer_rows_default<Lower, false>(A, lda, rows, cols, x, ldx, Y, ldy, b, lambda);
+}
+}  // namespace
+
+void QLearner::add_instrument_rows() {
+  const Eigen::Index b = buffered_;
+  if (b == 0) return;
+  buffered_ = 0;
+  const double lambda = options_.forgetting;
+  const double* Y = ivbuf_y_.data();
+  const Eigen::Index ldy = ivbuf_y_.rows();
+  // The sums in the order of the per-row updates they replace: Spp, A1, A2, bc, psi_sq; each
+  // entry's rows in time order (the sums do not depend on one another).
+  if (Spp_.size() > 0)
+    add_outer_rows<true>(Spp_.data(), nq_, nq_, nq_, ivbuf_psi_, ivbuf_psi_.data(), nq_, b,
+                         lambda, wide_);
+  add_outer_rows<false>(A1_.data(), nq_, nq_, nc_, ivbuf_psi_, Y, ldy, b, lambda, wide_);
+  add_outer_rows<false>(A2_.data(), nq_, nq_, nfx_, ivbuf_psi_, Y + nc_, ldy, b, lambda, wide_);
+  add_outer_rows<false>(bc_.data(), nq_, nq_, 1, ivbuf_psi_, Y + nc_ + nfx_, ldy, b, lambda,
+                        wide_);
+  for (Eigen::Index i = 0; i < nq_; ++i) {
+    double acc = psi_sq_(i);
+    for (Eigen::Index k = 0; k < b; ++k) {
+      if (lambda < 1.0) acc *= lambda;
+      const double x = ivbuf_psi_(i, k);
+      acc += x * x;
+    }
+    psi_sq_(i) = acc;
+  }
+}
+
 // The relative residual of the VI regression at the kernel the update started from (g_ holds
 // its target features): with v = [γ c e_c; γ g; 1], R v = [rhs; γ R22 g + r23; r33], where rhs is
 // the part the kernel fits and the rest the residual no kernel removes (full rank), so
@@ -752,6 +856,7 @@ UpdateOutcome QLearner::solve_all_data() {
     return out;
   }
   if (sqrt_form()) fold_rows();
+  else add_instrument_rows();
   // The statistics the equations are built from: for least squares R's blocks (R11, R12, r13),
   // for the instrumental variants the cross products with the instruments.
   const bool sq = sqrt_form();

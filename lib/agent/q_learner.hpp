@@ -275,6 +275,12 @@ class QLearner {
   Eigen::LLT<Eigen::MatrixXd> llt_w_;
   std::int64_t samples_{0};
   Eigen::MatrixXd A1_, A2_, sys_, G_, Mpi_;
+  /// The instrumental variants' rows not yet in the sums (buffered_ of them, one per column):
+  /// ψ, and y = [φ(Z); 1; φ_x(X'); c]. Added kFoldRows at a time and before every solve.
+  Eigen::MatrixXd ivbuf_psi_, ivbuf_y_;
+  /// Adds the buffered rows to Spp, A1, A2, bc and psi_sq, bitwise as adding them one by one.
+  /// Does not allocate.
+  void add_instrument_rows();
   Eigen::VectorXd bc_, psi_sq_, psi_, reg_, phix_, W_, X_prev_, X_next_prev_, g_, row_scale_,
       sys_rhs_;
   Eigen::MatrixXd SHS_, HS_, null_full_, H_saved_, K_saved_;

@@ -382,18 +382,22 @@ TEST_CASE("all-data least squares, noise-free, sweeps auto: one update reaches t
   }
 }
 
-TEST_CASE("all-data least squares: the AVX2 build of the fold gives the default build's kernel "
-          "bit for bit",
+TEST_CASE("all-data estimator: the AVX2 builds of the fold and of the instrumental sums give the "
+          "default builds' kernel bit for bit",
           "[agent]") {
-  // Full 32-row blocks are folded by the AVX2 build where the CPU has it; its sums are written
-  // in four fixed lanes, so both builds must agree exactly, noise-free and noisy, over many
-  // blocks and updates (a result may not depend on the machine that computed it).
+  // Full 32-row blocks are folded (least squares) or added to the sums (instrumental variants)
+  // by the AVX2 build where the CPU has it; the fold's sums are written in four fixed lanes and
+  // the instrumental sums are elementwise, so both builds must agree exactly, noise-free and
+  // noisy, with and without forgetting, over many blocks and updates (a result may not depend
+  // on the machine that computed it).
   if (!QLearner::avx2_available()) {
     WARN("no AVX2 on this CPU: nothing to compare");
     return;
   }
   const Eigen::Index nx = 5, m = 2;
   const double gamma = 0.95;
+  for (const Instrument instrument : {Instrument::kNone, Instrument::kLagged, Instrument::kLagged2sls})
+  for (const double forgetting : {1.0, 0.999})
   for (const double noise : {0.0, 0.05}) {
     Rng setup(77);
     const Eigen::MatrixXd T = random_matrix(setup, nx, nx, 0.35);
@@ -403,6 +407,8 @@ TEST_CASE("all-data least squares: the AVX2 build of the fold gives the default 
     const Eigen::MatrixXd H0 = small_gain_kernel(setup, nx, m);
     LearnerOptions opt;
     opt.sweeps = 1;
+    opt.instrument = instrument;
+    opt.forgetting = forgetting;
     QLearner wide(opt, nx, m, gamma, H0), narrow(opt, nx, m, gamma, H0);
     REQUIRE(wide.wide_vectors());
     narrow.set_wide_vectors(false);
@@ -413,8 +419,9 @@ TEST_CASE("all-data least squares: the AVX2 build of the fold gives the default 
       const std::int64_t steps = 7 * wide.epoch_length() + 13;  // partial blocks at the solves
       const UpdateOutcome ow = feed_trajectory(wide, a, T, B, Q1, R, noise, steps);
       const UpdateOutcome on = feed_trajectory(narrow, b, T, B, Q1, R, noise, steps);
-      INFO("noise " << noise << ", round " << round);
-      REQUIRE(ow.updated());
+      INFO("instrument " << static_cast<int>(instrument) << ", forgetting " << forgetting
+                         << ", noise " << noise << ", round " << round);
+      REQUIRE(ow.attempted());
       CHECK(on.status == ow.status);
       CHECK((wide.H().array() == narrow.H().array()).all());
       CHECK((wide.K().array() == narrow.K().array()).all());
