@@ -7,6 +7,7 @@
 #include "common.hpp"
 #include "common/error.hpp"
 #include "embedded_configs.hpp"
+#include "experiment/memory_estimate.hpp"
 #include "experiment/run.hpp"
 #include "io/hdf5_writer.hpp"
 #include "scl/version.hpp"
@@ -35,8 +36,12 @@ int run_command(const RunArgs& args, const Globals& globals) {
   check_disk(spec, out, 1);
 
   install_signal_handlers();
+  // The series go to "<out>.tmp.<pid>" as the run goes, in space reserved now (the disk
+  // estimate, checked above); the file is renamed to `out` only when complete or interrupted.
+  io::ResultStream stream(out, experiment::estimate_run_disk(spec));
   Progress progress(!globals.quiet);
   experiment::RunOptions opts;
+  opts.sink = &stream;
   opts.log = spdlog::default_logger_raw();
   opts.stop = &stop_flag();
   opts.progress = [&](int stage, std::int64_t done, std::int64_t total) {
@@ -47,7 +52,7 @@ int run_command(const RunArgs& args, const Globals& globals) {
     if (!globals.quiet) eprint("{}\n", stage_summary(i, rec, &spec.stages[static_cast<std::size_t>(i)]));
   };
   const experiment::RunRecord record = experiment::run(spec, kVersion, opts);
-  io::write_hdf5(record, out);
+  stream.commit(record);
   if (!record.complete) {
     eprint("scl: interrupted; partial result (marked incomplete) written to {}\n", out);
     return kInterrupted;

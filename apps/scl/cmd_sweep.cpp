@@ -194,7 +194,8 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
   // whose parallel runs cannot fit runs fewer at a time.
   const std::uint64_t limit = memory_limit(args.max_memory);
   check_memory(base, limit);
-  const std::uint64_t per_run = std::max<std::uint64_t>(1, experiment::estimate_run_memory_without_baseline(base)) +
+  const std::uint64_t per_run = std::max<std::uint64_t>(1, experiment::estimate_run_memory_without_baseline(
+                                                                  base, experiment::Storage::kStreamed)) +
                                  (address_space_limited() ? kThreadAddressSpace : 0);
   const std::uint64_t fit = (limit - std::min(limit, experiment::kBaselineBytes)) / per_run;
   if (fit < static_cast<std::uint64_t>(jobs)) {
@@ -278,11 +279,14 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
         if (!globals.quiet) eprint("scl sweep: {}: rerun: {}\n", file.string(), why);
       }
       try {
+        // Streamed to "<file>.tmp.<pid>" (the disk estimate reserved), renamed when complete.
+        io::ResultStream stream(file.string(), experiment::estimate_run_disk(spec));
         experiment::RunOptions opts;
         opts.stop = &stop_flag();
+        opts.sink = &stream;
         const auto record = experiment::run(spec, kVersion, opts);
-        if (!record.complete) return;  // interrupted: no file for this run
-        io::write_hdf5(record, file.string());
+        if (!record.complete) return;  // interrupted: no file for this run (the stream removes it)
+        stream.commit(record);
         for (std::size_t s = 0; s < record.stages.size(); ++s)
           row.stages.push_back(
               summary_row(row.seed, static_cast<int>(s), record.stages[s], base.name));

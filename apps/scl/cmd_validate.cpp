@@ -21,7 +21,7 @@ void add_validate_command(CLI::App& app, Globals& globals) {
   cmd->callback([config, sets, max_memory, &globals]() {
     const auto spec = load_spec(*config, *sets, std::nullopt);
     const std::uint64_t limit = memory_limit(*max_memory);
-    const std::uint64_t need = experiment::estimate_run_memory(spec);
+    const std::uint64_t need = experiment::estimate_run_memory(spec, experiment::Storage::kStreamed);
     // A YAML comment, so the output still loads as the resolved config.
     fmt::print("{}# memory estimate: {} bytes ({}) per run; limit {}{}\n", spec.resolved_yaml, need,
                experiment::format_bytes(need), experiment::format_bytes(limit),

@@ -94,13 +94,14 @@ bool address_space_limited() {
 }
 
 void check_memory(const experiment::RunSpec& spec, std::uint64_t limit) {
-  const std::uint64_t need = experiment::estimate_run_memory(spec);
+  constexpr auto kStreamed = experiment::Storage::kStreamed;  // scl run and sweep stream
+  const std::uint64_t need = experiment::estimate_run_memory(spec, kStreamed);
   if (need <= limit) return;
   // Name the stage that costs most, and whether its records or its working set do.
   std::size_t worst = 0;
   experiment::StageMemory worst_memory;
   for (std::size_t i = 0; i < spec.stages.size(); ++i) {
-    const experiment::StageMemory m = experiment::estimate_stage_memory(spec.stages[i]);
+    const experiment::StageMemory m = experiment::estimate_stage_memory(spec.stages[i], kStreamed);
     if (std::max(m.record, m.working) > std::max(worst_memory.record, worst_memory.working)) {
       worst = i;
       worst_memory = m;
@@ -109,8 +110,9 @@ void check_memory(const experiment::RunSpec& spec, std::uint64_t limit) {
   throw InputError(fmt::format(
       "{}: the run needs an estimated {} ({} bytes), more than the memory limit of {} "
       "(--max-memory, default 2G, capped by ulimit -v/-d); largest: stages[{}] with {} of records "
-      "(kept to the end, 5x at the write) and a {} learner/identifier working set; shorten the "
-      "stages, raise dt, lower agent.sample_factor or raise --max-memory",
+      "(one streamed block of the series, and at the summary level the update history) and a {} "
+      "learner/identifier working set; lower agent.sample_factor, use the epoch estimator or a "
+      "sliding identification window, or raise --max-memory",
       spec.source.empty() ? spec.name : spec.source, experiment::format_bytes(need), need,
       experiment::format_bytes(limit), worst, experiment::format_bytes(worst_memory.record),
       experiment::format_bytes(worst_memory.working)));

@@ -42,7 +42,8 @@ std::uint64_t memory_limit(const std::string& option);
 inline constexpr std::uint64_t kThreadAddressSpace = std::uint64_t{72} << 20;
 bool address_space_limited();
 
-/// Refuses (InputError: the estimate and the limit) a run whose memory estimate exceeds `limit`.
+/// Refuses (InputError: the estimate and the limit) a run whose memory estimate exceeds `limit`:
+/// experiment::estimate_run_memory of a streamed run (io::ResultStream), as run and sweep write.
 void check_memory(const experiment::RunSpec& spec, std::uint64_t limit);
 
 /// Refuses (InputError "<out>: ... needs an estimated X of disk ..., more than the Y free on

@@ -30,7 +30,8 @@ std::uint64_t add(std::uint64_t a, std::uint64_t b) {
 
 }  // namespace
 
-StageMemory estimate_stage_memory(const StageSpec& stage) {
+StageMemory estimate_stage_memory(const StageSpec& stage, Storage storage) {
+  const bool streamed = storage == Storage::kStreamed;
   const plant::LtiModel model = build_plant(stage.plant, stage.dt);
   const signal::Reference reference(stage.reference, stage.dt);
   const double n = static_cast<double>(model.A.rows());
@@ -49,9 +50,15 @@ StageMemory estimate_stage_memory(const StageSpec& stage) {
   // The rows the record level keeps (all, every N-th, none).
   const double rows_kept =
       static_cast<double>(stage.record.rows(stage.steps() * static_cast<std::int64_t>(stage.episodes)));
-  double record = rows_kept * per_step;
-  // The file holds the same per-step bytes (the int32/int8 series included in per_step).
-  double disk = rows_kept * per_step;
+  // Streamed: one block of rows (experiment::stream_block_rows) at a time.
+  const auto block_of = [](double rows, std::int64_t max) {
+    return rows <= 0 ? 0.0 : static_cast<double>(stream_block_rows(static_cast<std::int64_t>(rows), max));
+  };
+  double record = (streamed ? block_of(rows_kept, kStreamBlockRows) : rows_kept) * per_step;
+  // The file holds the same per-step bytes (the int32/int8 series included in per_step), and
+  // in a streamed file an index entry per chunk of each of the 15 per-step datasets.
+  double disk = rows_kept * per_step +
+                15.0 * std::ceil(rows_kept / static_cast<double>(kStreamBlockRows)) * kDiskBytesPerChunk;
 
   // Kernel updates: one per epoch that can end in the stage, each with an H and a K block.
   const bool all_data = stage.learner.estimator == agent::Estimator::kAllData;
@@ -65,13 +72,17 @@ StageMemory estimate_stage_memory(const StageSpec& stage) {
                                ? 1 + std::floor((steps - epoch) / every)
                                : std::floor(steps / std::max(1.0, epoch));
     // The summary level keeps no per-update H and K.
-    record += stage.record.per_update_matrices()
-                  ? updates * (96.0 + 8.0 * (d * d + ma * nx) + 2 * kBlockOverhead)
-                  : updates * 20.0;
+    // Streamed: a block of updates in the record and the stream's row-major copy of it.
+    const double per_update = 96.0 + 8.0 * (d * d + ma * nx) + 2 * kBlockOverhead;
+    record += !stage.record.per_update_matrices() ? updates * 20.0
+              : streamed ? block_of(updates, kStreamBlockUpdates) * 2 * per_update
+                         : updates * per_update;
     // kernel/{t, status, condition, rank, gain_error, closed_loop_radius} and H, K; at the
     // summary level kernel/{t, status, gain_error}.
-    disk += stage.record.per_update_matrices() ? updates * (40.0 + 8.0 * (d * d + ma * nx))
-                                               : updates * 20.0;
+    disk += stage.record.per_update_matrices()
+                ? updates * (40.0 + 8.0 * (d * d + ma * nx)) +
+                      8.0 * std::ceil(updates / static_cast<double>(kStreamBlockUpdates)) * kDiskBytesPerChunk
+                : updates * 20.0;
   }
   // Identification rows every record_every steps: [vec(A) vec(B) vec(F)] estimate and bound.
   const bool identifies = sherpa != nullptr || stage.sysid.enabled ||
@@ -86,8 +97,9 @@ StageMemory estimate_stage_memory(const StageSpec& stage) {
         stage.record.level == RecordLevel::kSummary
             ? 0.0
             : std::floor(steps / (std::max(1, stage.sysid.record_every) * stride)) + 1;
-    record += rows * (16.0 * params + 16.0);
-    disk += rows * (16.0 * params + 16.0) + 16.0 * params;  // and the final model
+    record += (streamed ? block_of(rows, kStreamBlockRows) : rows) * (16.0 * params + 16.0);
+    disk += rows * (16.0 * params + 16.0) + 16.0 * params +  // and the final model
+            4.0 * std::ceil(rows / static_cast<double>(kStreamBlockRows)) * kDiskBytesPerChunk;
     if (stage.sysid.options.window == sysid::Window::kSliding)
       working += 8.0 * static_cast<double>(stage.sysid.options.window_length) * (2 * n + m + 2 * p);
     working += 8.0 * 4 * (n + m + n + p) * (n + m + n + p);  // factors and sums
@@ -128,7 +140,17 @@ std::uint64_t estimate_run_disk(const RunSpec& spec) {
   return bytes;
 }
 
-std::uint64_t estimate_run_memory_without_baseline(const RunSpec& spec) {
+std::uint64_t estimate_run_memory_without_baseline(const RunSpec& spec, Storage storage) {
+  if (storage == Storage::kStreamed) {
+    // One stage's block and working set at a time (a finished stage's record keeps its final
+    // matrices, kilobytes), and libhdf5's state for the file.
+    std::uint64_t stage = 0;
+    for (const StageSpec& s : spec.stages) {
+      const StageMemory m = estimate_stage_memory(s, storage);
+      stage = std::max(stage, add(m.record, m.working));
+    }
+    return add(add(stage, kStreamWriterBytes), (std::uint64_t{64} << 10) * spec.stages.size());
+  }
   std::uint64_t records = 0, working = 0;
   for (const StageSpec& s : spec.stages) {
     const StageMemory m = estimate_stage_memory(s);
@@ -146,8 +168,8 @@ std::uint64_t estimate_run_memory_without_baseline(const RunSpec& spec) {
   return std::max(during, at_write);
 }
 
-std::uint64_t estimate_run_memory(const RunSpec& spec) {
-  return add(kBaselineBytes, estimate_run_memory_without_baseline(spec));
+std::uint64_t estimate_run_memory(const RunSpec& spec, Storage storage) {
+  return add(kBaselineBytes, estimate_run_memory_without_baseline(spec, storage));
 }
 
 std::string format_bytes(std::uint64_t bytes) {

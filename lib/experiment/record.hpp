@@ -122,6 +122,54 @@ struct StageRecord {
   sysid::UncertainModel final_model;
   std::uint64_t seed{0};
   StageMetrics metrics;
+  /// The per-step series, identification rows and kernel updates went to a RecordSink as the
+  /// stage ran; here they are empty.
+  bool streamed{false};
+};
+
+/// Rows of a streamed record's blocks (Recorder with a RecordSink): the per-step series and the
+/// identification rows are handed to the sink every kStreamBlockRows rows, the kernel updates every
+/// kStreamBlockUpdates, so a stage's record holds one block whatever the stage's length.
+inline constexpr std::int64_t kStreamBlockRows = 16384;
+inline constexpr std::int64_t kStreamBlockUpdates = 256;
+
+/// Rows of one block of a streamed series that has `expected` rows at most `max` a block: the
+/// blocks are balanced (ceil(expected / ceil(expected / max)) rows each) so that the last chunk of
+/// the file's dataset is nearly full. The Recorder's buffers and io::ResultStream's chunks agree
+/// on it, so every block is written as whole chunks. At least 1.
+inline std::int64_t stream_block_rows(std::int64_t expected, std::int64_t max) {
+  if (expected <= max) return expected < 1 ? 1 : expected;
+  const std::int64_t blocks = (expected + max - 1) / max;
+  return (expected + blocks - 1) / blocks;
+}
+
+/// What a stage will produce if it runs to its end (a stage interrupted or diverged produces
+/// fewer rows): lets a sink size its datasets and digest them as the blocks arrive.
+struct StreamExpectation {
+  std::int64_t step_rows{0};    ///< per-step rows (record.rows(episodes · steps))
+  std::int64_t sysid_rows{0};   ///< identification rows
+  std::int64_t update_rows{0};  ///< kernel updates (an upper bound: the epochs that can end)
+};
+
+/// Takes a stage's growing series while the stage runs (io::ResultStream writes them to the
+/// result file), so that the record keeps one block of them instead of the whole stage. The
+/// Recorder calls begin_stage once, then the block calls in the order of the rows, then end_stage
+/// with the record of everything that is not streamed (its streamed series are empty). A call may
+/// do I/O and throw (the run then ends with that exception); it must not keep `block`.
+class RecordSink {
+ public:
+  virtual ~RecordSink() = default;
+  /// `head` has the stage's names, dt, seed and record level; its buffers are the block buffers.
+  virtual void begin_stage(int index, const StageRecord& head, const StreamExpectation& expect) = 0;
+  /// Rows [0, count) of `block`'s per-step series (t … cost, the safety series) are the stage's
+  /// next `count` rows.
+  virtual void steps(const StageRecord& block, std::int64_t count) = 0;
+  /// Rows [0, count) of sysid_t, sysid_estimate, sysid_bound and sysid_coverage.
+  virtual void identifications(const StageRecord& block, std::int64_t count) = 0;
+  /// block.updates[0, count).
+  virtual void updates(const StageRecord& block, std::size_t count) = 0;
+  /// The stage has ended; `rec` is its record without the streamed series.
+  virtual void end_stage(int index, const StageRecord& rec) = 0;
 };
 
 struct RunRecord {

@@ -23,7 +23,7 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 Recorder::Recorder(const StageSpec& spec, std::uint64_t seed, int stage_index,
                    const Environment& env, const LearningAgent& agent, const SafetySetup& safety,
-                   const ModelHandoff& handoff, spdlog::logger* log)
+                   const ModelHandoff& handoff, spdlog::logger* log, RecordSink* sink)
     : stage_index_(stage_index),
       log_(log),
       sss_(safety.filter->sss()),
@@ -34,7 +34,8 @@ Recorder::Recorder(const StageSpec& spec, std::uint64_t seed, int stage_index,
       A_true_(env.model().A),
       B_true_(env.model().B),
       F_true_(env.reference().F()),
-      radius_of_(agent.task()) {
+      radius_of_(agent.task()),
+      sink_(sink) {
   rec_.name = spec.name;
   rec_.dt = spec.dt;
   rec_.seed = seed;
@@ -45,6 +46,7 @@ Recorder::Recorder(const StageSpec& spec, std::uint64_t seed, int stage_index,
     case RecordLevel::kSummary: stride_ = 0; break;
   }
   sysid_stride_ = static_cast<std::int64_t>(record_every_) * stride_;
+  streaming_ = sink_ != nullptr && stride_ != 0;
   name_signals(spec, env, agent);
   rec_.restricted_names = safety.restricted_names;
   rec_.sysid_names = handoff.parameter_names();
@@ -64,6 +66,15 @@ Recorder::Recorder(const StageSpec& spec, std::uint64_t seed, int stage_index,
   size_buffers(capacity_, agent, handoff);
   err_.resize(C1_.rows());
   sq_err_ = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(tracking_rows_.size()));
+  if (sink_ != nullptr) {
+    StreamExpectation expect;
+    expect.step_rows = rec_.record.rows(capacity_);
+    expect.sysid_rows = expected_sysid_rows(capacity_);
+    expect.update_rows = agent.learning() && rec_.record.per_update_matrices()
+                             ? agent.learner().max_updates(capacity_)
+                             : 0;
+    sink_->begin_stage(stage_index_, rec_, expect);
+  }
 }
 
 void Recorder::name_signals(const StageSpec& spec, const Environment& env,
@@ -91,6 +102,8 @@ void Recorder::size_buffers(std::int64_t total, const LearningAgent& agent,
   const Eigen::Index n = task.n, p = task.p, m = task.m, ma = task.m_a(), nx = n + p;
   const std::int64_t steps = total;
   total = rec_.record.rows(steps);  // the rows the level keeps
+  if (streaming_) total = std::min(total, stream_block_rows(total, kStreamBlockRows));  // a block
+  block_rows_ = total;
   rec_.t.resize(total);
   rec_.episode.resize(total);
   rec_.x.resize(total, n);
@@ -110,10 +123,13 @@ void Recorder::size_buffers(std::int64_t total, const LearningAgent& agent,
   rec_.backup_source.assign(N, 0);
   const auto nparams = static_cast<Eigen::Index>(rec_.sysid_names.size());
   sysid_capacity_ = handoff.enabled() && sysid_stride_ > 0 ? steps / sysid_stride_ + 1 : 0;
-  rec_.sysid_estimate.resize(sysid_capacity_, nparams);
-  rec_.sysid_bound.resize(sysid_capacity_, nparams);
-  rec_.sysid_t.reserve(static_cast<std::size_t>(sysid_capacity_));
-  rec_.sysid_coverage.reserve(static_cast<std::size_t>(sysid_capacity_));
+  sysid_block_ = streaming_ ? std::min(sysid_capacity_, stream_block_rows(expected_sysid_rows(steps),
+                                                                           kStreamBlockRows))
+                           : sysid_capacity_;
+  rec_.sysid_estimate.resize(sysid_block_, nparams);
+  rec_.sysid_bound.resize(sysid_block_, nparams);
+  rec_.sysid_t.reserve(static_cast<std::size_t>(sysid_block_));
+  rec_.sysid_coverage.reserve(static_cast<std::size_t>(sysid_block_));
   // One entry per epoch that can end in this stage (one observation per step), trimmed to
   // the attempted updates in finish().
   const std::size_t updates =
@@ -127,12 +143,16 @@ void Recorder::size_buffers(std::int64_t total, const LearningAgent& agent,
   KernelUpdate sized;
   sized.H.resize(nx + ma, nx + ma);
   sized.K.resize(ma, nx);
-  rec_.updates.assign(updates, sized);
+  rec_.updates.assign(
+      streaming_ ? std::min(updates, static_cast<std::size_t>(stream_block_rows(
+                                         static_cast<std::int64_t>(updates), kStreamBlockUpdates)))
+                 : updates,
+      sized);
 }
 
 void Recorder::proposal(std::int64_t k, const Eigen::Ref<const Eigen::VectorXd>& u) {
   if (stride_ == 0 || k % stride_ != 0) return;
-  rec_.u_agent.row(k / stride_) = u.transpose();
+  rec_.u_agent.row(k / stride_ - block_first_) = u.transpose();
 }
 
 void Recorder::step(std::int64_t k, double t, int episode, const Environment& env,
@@ -150,7 +170,7 @@ void Recorder::step(std::int64_t k, double t, int episode, const Environment& en
   const Eigen::VectorXd& x = env.x();
   const Eigen::Index n = x.size();
   if (stride_ != 0 && k % stride_ == 0) {
-    const std::int64_t row = k / stride_;
+    const std::int64_t row = k / stride_ - block_first_;
     const auto ri = static_cast<std::size_t>(row);
     rec_.safety_mode[ri] = static_cast<std::int8_t>(decision.mode);
     rec_.backup_steps_left[ri] = decision.backup_steps_left;
@@ -168,6 +188,10 @@ void Recorder::step(std::int64_t k, double t, int episode, const Environment& en
     rec_.r.row(row) = env.r().transpose();
     rec_.u.row(row) = u.transpose();
     rec_.cost(row) = cost;
+    if (streaming_ && row + 1 == block_rows_) {
+      sink_->steps(rec_, block_rows_);
+      block_first_ += block_rows_;
+    }
   }
 
   certified_ = certified_ || decision.mode == safety::Mode::kApprove ||
@@ -191,14 +215,15 @@ void Recorder::step(std::int64_t k, double t, int episode, const Environment& en
 void Recorder::identification(std::int64_t k, double t, ModelHandoff::Step step,
                               const sysid::UncertainModel& est) {
   if (step.new_model && rec_.metrics.first_model_time < 0) rec_.metrics.first_model_time = t;
-  if (sysid_stride_ == 0 || k % sysid_stride_ != 0 || rec_.sysid_rows >= sysid_capacity_) return;
+  if (sysid_stride_ == 0 || k % sysid_stride_ != 0 || sysid_total_ >= sysid_capacity_) return;
+  ++sysid_total_;
   const std::int64_t row = rec_.sysid_rows++;
   rec_.sysid_t.push_back(t);
   if (!step.valid) {
     rec_.sysid_estimate.row(row).setConstant(kNaN);
     rec_.sysid_bound.row(row).setConstant(kNaN);
     rec_.sysid_coverage.push_back(kNaN);
-    return;
+    return end_sysid_row();
   }
   Eigen::Index c = 0;
   for (const Eigen::MatrixXd* M : {&est.A, &est.B, &est.F})
@@ -210,6 +235,20 @@ void Recorder::identification(std::int64_t k, double t, ModelHandoff::Step step,
       for (Eigen::Index j = 0; j < M->cols(); ++j) rec_.sysid_bound(row, c++) = (*M)(i, j);
   rec_.sysid_coverage.push_back(
       sysid::coverage(est, A_true_, B_true_, F_true_, kCoverageTolerance));
+  end_sysid_row();
+}
+
+std::int64_t Recorder::expected_sysid_rows(std::int64_t steps) const {
+  // identification() keeps step k when k % sysid_stride_ == 0, up to sysid_capacity_ rows.
+  return sysid_capacity_ > 0 ? std::min(sysid_capacity_, (steps + sysid_stride_ - 1) / sysid_stride_) : 0;
+}
+
+void Recorder::end_sysid_row() {
+  if (!streaming_ || rec_.sysid_rows < sysid_block_) return;
+  sink_->identifications(rec_, rec_.sysid_rows);
+  rec_.sysid_rows = 0;
+  rec_.sysid_t.clear();  // keeps the capacity
+  rec_.sysid_coverage.clear();
 }
 
 void Recorder::update(double t, const agent::UpdateOutcome& o, const LearningAgent& agent) {
@@ -231,6 +270,10 @@ void Recorder::update(double t, const agent::UpdateOutcome& o, const LearningAge
     up.K = agent.learner().K();
     up.gain_error = error;
     up.closed_loop_radius = radius_of_(agent.full_gain());
+    if (streaming_ && update_count_ == rec_.updates.size()) {
+      sink_->updates(rec_, update_count_);
+      update_count_ = 0;
+    }
   }
   if (o.updated()) {
     ++rec_.metrics.updates_accepted;
@@ -264,6 +307,27 @@ StageRecord Recorder::finish(std::int64_t steps, const LearningAgent& agent,
                              const ModelHandoff& handoff,
                              std::chrono::steady_clock::time_point wall_start) {
   rec_.steps = steps;
+  if (streaming_) {
+    // The last, partial blocks; then the buffers go (the record keeps what is not streamed).
+    const std::int64_t rows = rec_.record.rows(steps) - block_first_;
+    if (rows > 0) sink_->steps(rec_, rows);
+    if (rec_.sysid_rows > 0) sink_->identifications(rec_, rec_.sysid_rows);
+    if (rec_.record.per_update_matrices() && update_count_ > 0) sink_->updates(rec_, update_count_);
+    update_count_ = 0;
+    rec_.sysid_rows = 0;
+    rec_.t.resize(0);
+    rec_.episode.resize(0);
+    for (RowMatrix* m : {&rec_.x, &rec_.x_meas, &rec_.r, &rec_.u, &rec_.u_agent, &rec_.sss_lower,
+                         &rec_.sss_upper, &rec_.sysid_estimate, &rec_.sysid_bound})
+      m->resize(0, m->cols());
+    rec_.cost.resize(0);
+    for (auto* v : {&rec_.safety_mode, &rec_.backup_source}) std::vector<std::int8_t>().swap(*v);
+    for (auto* v : {&rec_.backup_steps_left, &rec_.candidates_tried, &rec_.backup_index})
+      std::vector<std::int32_t>().swap(*v);
+    std::vector<double>().swap(rec_.sysid_t);
+    std::vector<double>().swap(rec_.sysid_coverage);
+    rec_.streamed = true;
+  }
   if (rec_.metrics.diverged)
     rec_.metrics.note += fmt::format(
         "state diverged at t={:.6f} s of episode {} (a state beyond divergence_limit = {:g} or not "
@@ -295,6 +359,7 @@ StageRecord Recorder::finish(std::int64_t steps, const LearningAgent& agent,
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   rec_.final_H = agent.learner().H();
   rec_.final_K = agent.learner().K();
+  if (sink_ != nullptr) sink_->end_stage(stage_index_, rec_);
   return std::move(rec_);
 }
 

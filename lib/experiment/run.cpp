@@ -27,6 +27,7 @@ RunRecord run(const RunSpec& spec, const std::string& scl_version, const RunOpti
     }
     ctx.model_solve = options.model_solve;
     ctx.profile = options.profile;
+    ctx.sink = options.sink;
     StageRecord rec = run_stage(spec.stages[i], ctx);
     carry = carry_from(rec, spec.stages[i].plant);
     const bool interrupted = options.stop != nullptr && options.stop->load();

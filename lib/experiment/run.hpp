@@ -23,6 +23,9 @@ struct RunOptions {
   std::function<void(bool)> model_solve;
   /// If set, every stage adds its per-part times to it (StageContext::profile).
   StageProfile* profile{nullptr};
+  /// If set, every stage streams its series to it (StageContext::sink), so the run's records
+  /// stay one block long whatever its length.
+  RecordSink* sink{nullptr};
 };
 
 /// Runs every stage of `spec` in order, carrying the kernel from stage to stage.

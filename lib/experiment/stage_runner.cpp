@@ -158,7 +158,7 @@ StageRecord run_stage(const StageSpec& spec, const StageContext& ctx) {
   // The model-based learner solves the Riccati equation of the same identification the filter
   // gets: one identifier per stage.
   if (agent.model_based()) agent.set_model_source(&handoff.estimate(), ctx.model_solve);
-  Recorder rec(spec, ctx.seed, ctx.stage_index, env, agent, safety, handoff, ctx.log);
+  Recorder rec(spec, ctx.seed, ctx.stage_index, env, agent, safety, handoff, ctx.log, ctx.sink);
 
   std::int64_t k = 0;
   if (ctx.profile == nullptr) {

@@ -35,6 +35,9 @@ struct StageContext {
   /// If set, the time of each part of the stage is added to it (scl bench --profile); the loop
   /// then reads the steady clock between parts. nullptr: the loop has no clock reads.
   StageProfile* profile{nullptr};
+  /// If set, the stage's growing series go to it in blocks (RecordSink); nullptr: the record
+  /// keeps them all.
+  RecordSink* sink{nullptr};
 };
 
 /// What `rec`, the record of a stage with plant `plant`, hands on to the next stage. `plant` is

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "common/error.hpp"
+#include "common/sha256.hpp"
 #include "io/hdf5_handle.hpp"
 #include "io/hdf5_writer.hpp"
 
@@ -405,15 +406,45 @@ std::string verify_file(const std::string& file_path) {
     std::uint64_t count = 1;
     for (hsize_t d : dims) count = d == 0 ? 0 : (count > UINT64_MAX / d ? UINT64_MAX : count * d);
     const std::size_t size = H5Tget_size(native.get());
-    // Datasets are contiguous and uncompressed: a damaged extent larger than the file is
-    // reported, not allocated.
-    if (count > file_bytes / std::max<std::size_t>(1, size))
+    // A damaged extent larger than the file could hold is reported, not read: the file's bytes,
+    // times deflate's largest ratio (1032) for a compressed (chunked, filtered) dataset.
+    Handle dcpl = checked(H5Dget_create_plist(object.get()), H5Pclose, path + ": creation properties");
+    const bool filtered = H5Pget_nfilters(dcpl.get()) > 0;
+    const std::uint64_t room = filtered ? file_bytes * 1032 + 4096 : file_bytes;
+    if (count > room / std::max<std::size_t>(1, size))
       return fmt::format("{}: {} elements do not fit in a file of {} bytes", path, count, file_bytes);
-    buffer.resize(static_cast<std::size_t>(count) * size);
-    if (count > 0)
+    // Read in blocks of rows (streamed files hold series of any length).
+    Sha256 digest;
+    const auto put = [&](std::uint64_t v) {
+      unsigned char le[8];
+      for (int i = 0; i < 8; ++i) le[i] = static_cast<unsigned char>(v >> (8 * i));
+      digest.update(le, 8);
+    };
+    put(static_cast<std::uint64_t>(rank));
+    for (hsize_t d : dims) put(d);
+    if (rank == 0) {
+      buffer.resize(size);
       check(H5Dread(object.get(), native.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()),
             path + ": read dataset");
-    digests[path] = detail::dataset_digest(dims.data(), dims.size(), buffer.data(), buffer.size());
+      digest.update(buffer.data(), size);
+    } else if (count > 0) {
+      const std::uint64_t row_bytes = count / dims[0] * size;
+      const hsize_t block = std::max<hsize_t>(1, (hsize_t{8} << 20) / std::max<std::uint64_t>(1, row_bytes));
+      buffer.resize(static_cast<std::size_t>(std::min<hsize_t>(block, dims[0]) * row_bytes));
+      Handle file_space = checked(H5Dget_space(object.get()), H5Sclose, path + ": dataspace");
+      for (hsize_t first = 0; first < dims[0]; first += block) {
+        std::vector<hsize_t> start(dims.size(), 0), rows = dims;
+        start[0] = first;
+        rows[0] = std::min(block, dims[0] - first);
+        check(H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, start.data(), nullptr, rows.data(), nullptr),
+              path + ": select rows");
+        Handle mem_space = checked(H5Screate_simple(rank, rows.data(), nullptr), H5Sclose, path + ": dataspace");
+        check(H5Dread(object.get(), native.get(), mem_space.get(), file_space.get(), H5P_DEFAULT, buffer.data()),
+              path + ": read dataset");
+        digest.update(buffer.data(), static_cast<std::size_t>(rows[0] * row_bytes));
+      }
+    }
+    digests[path] = digest.hex();
   }
   if (detail::combine_digests(digests) != expected)
     return "data_sha256 mismatch: the datasets were modified or damaged";

@@ -1,6 +1,8 @@
 #include "io/hdf5_writer.hpp"
 
 #include <fcntl.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
 #include <fmt/format.h>
 #include <unistd.h>
 
@@ -112,6 +114,10 @@ class Writer {
 
   /// data_sha256: the digest of every dataset written so far (detail::combine_digests).
   std::string data_digest() const { return detail::combine_digests(digests_); }
+  /// The digest of a dataset written by other means (StreamedDataset).
+  void set_digest(const std::string& path, std::string digest) const {
+    digests_[path] = std::move(digest);
+  }
 
   void attr(const Group& g, const char* name, int value) const {
     scalar_attr(g.id(), g.path, name, H5T_STD_I32LE, H5T_NATIVE_INT, &value);
@@ -168,6 +174,8 @@ void require(bool ok, const std::string& path, const std::string& rule) {
 void validate_stage(const StageRecord& s, std::size_t i, const std::string& path) {
   const std::string at = fmt::format("stages[{}]", i);
   require(s.steps >= 0, path, fmt::format("{}.steps is {}, expected >= 0", at, s.steps));
+  require(!s.streamed, path,
+          fmt::format("{} was streamed to a ResultStream; its series are not in the record", at));
   require(s.record.level != experiment::RecordLevel::kDecimated || s.record.every >= 1, path,
           fmt::format("{}.record.every is {}, expected >= 1", at, s.record.every));
   const std::int64_t rows = s.record.rows(s.steps);
@@ -339,6 +347,20 @@ void write_update_history(const Writer& w, const Group& stage, const StageRecord
                      "any other value rejected, kernel kept"));
 }
 
+/// The shapes of kernel/H (U x h_rows x h_cols) and kernel/K (U x k_rows x k_cols): the first
+/// update's, or without updates what a kernel of this stage is, d x d and m_a x (n+p).
+struct KernelShape {
+  Eigen::Index h_rows, h_cols, k_rows, k_cols;
+};
+KernelShape kernel_shape(const StageRecord& s, const experiment::KernelUpdate* first) {
+  if (first != nullptr) return {first->H.rows(), first->H.cols(), first->K.rows(), first->K.cols()};
+  const Eigen::Index h = s.initial_H.rows() > 0 ? s.initial_H.rows()
+                                                : static_cast<Eigen::Index>(s.kernel_names.size());
+  return {h, h, s.u_agent.cols(), s.x.cols() + s.r.cols()};
+}
+
+void describe_kernel(const Writer& w, const Group& g, const StageRecord& s);
+
 void write_kernel_updates(const Writer& w, const Group& stage, const StageRecord& s) {
   if (!s.record.per_update_matrices()) return write_update_history(w, stage, s);
   const Group g = w.group(stage, "kernel");
@@ -387,7 +409,12 @@ void write_kernel_updates(const Writer& w, const Group& stage, const StageRecord
   w.dataset(g, "rank", H5T_STD_I32LE, H5T_NATIVE_INT32, {U}, rank.data());
   w.dataset(g, "gain_error", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, gain_error.data());
   w.dataset(g, "closed_loop_radius", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, radius.data());
+  describe_kernel(w, g, s);
+}
 
+/// The attributes of kernel/{t,H,K,status} (per_update_matrices levels).
+void describe_kernel(const Writer& w, const Group& g, const StageRecord& s) {
+  const bool matrices = s.record.per_update_matrices();
   w.attr(open_dataset(g, "t"), "units", std::string("s"));
   if (matrices) {
     const Group d = open_dataset(g, "H");
@@ -416,8 +443,17 @@ void write_kernel_updates(const Writer& w, const Group& stage, const StageRecord
 void write_safety_series(const Writer& w, const Group& safety, const StageRecord& s,
                          std::int64_t rows);
 
-void write_stage(const Writer& w, const Group& stages, std::size_t i, const StageRecord& s) {
-  const Group g = w.group(stages, std::to_string(i));
+/// The groups of a stage whose series were streamed (ResultStream), created before its end.
+struct StreamedGroups {
+  const Group* kernel;  ///< nullptr at the summary level (write_update_history creates it)
+  const Group* safety;
+  const Group* sysid;
+};
+
+/// Everything of stage group `g` but, when `streamed` is set, the streamed datasets (finished by
+/// ResultStream before): attributes, descriptions, matrices, groups.
+void write_stage_body(const Writer& w, const Group& g, const StageRecord& s,
+                      const StreamedGroups* streamed) {
   w.attr(g, "name", s.name);
   w.attr(g, "state_names", s.state_names);
   w.attr(g, "input_names", s.input_names);
@@ -468,7 +504,7 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
   const bool series = s.record.level != experiment::RecordLevel::kSummary;
   const std::int64_t rows = s.record.rows(s.steps);
   const auto N = static_cast<hsize_t>(rows);
-  if (series) {
+  if (series && streamed == nullptr) {
     w.dataset(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N}, s.t.data());
     w.dataset(g, "episode", H5T_STD_I32LE, H5T_NATIVE_INT, {N}, s.episode.data());
     w.series(g, "x", s.x, rows);
@@ -477,6 +513,8 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
     w.series(g, "u", s.u, rows);
     w.series(g, "u_agent", s.u_agent, rows);
     w.dataset(g, "cost", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N}, s.cost.data());
+  }
+  if (series) {
     w.attr(open_dataset(g, "t"), "units", std::string("s"));
     describe_series(w, g, "x", s.state_names, state_units(s));
     describe_series(w, g, "x_meas", s.state_names, state_units(s));
@@ -486,7 +524,10 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
     w.attr(open_dataset(g, "cost"), "definition", std::string(kCostDefinition));
   }
 
-  write_kernel_updates(w, g, s);
+  if (streamed != nullptr && streamed->kernel != nullptr)
+    describe_kernel(w, *streamed->kernel, s);
+  else
+    write_kernel_updates(w, g, s);
   w.matrix(g, "initial_H", s.initial_H);
   {
     const Group transfer = w.group(g, "transfer");
@@ -518,18 +559,20 @@ void write_stage(const Writer& w, const Group& stages, std::size_t i, const Stag
               {static_cast<hsize_t>(rmse.size())}, rmse.data());
   }
   {
-    const Group safety = w.group(g, "safety");
+    const Group own_safety = streamed != nullptr ? Group{} : w.group(g, "safety");
+    const Group& safety = streamed != nullptr ? *streamed->safety : own_safety;
     w.attr(safety, "restricted_names", s.restricted_names);
     w.attr(safety, "backup_source_names",
            std::vector<std::string>{"none", "agent_gain", "stored", "perturbed", "random", "model_gain", "held_policy"});
-    if (series) write_safety_series(w, safety, s, rows);
+    if (series && streamed == nullptr) write_safety_series(w, safety, s, rows);
   }
   {
-    const Group sysid = w.group(g, "sysid");
+    const Group own_sysid = streamed != nullptr ? Group{} : w.group(g, "sysid");
+    const Group& sysid = streamed != nullptr ? *streamed->sysid : own_sysid;
     const auto S = static_cast<hsize_t>(s.sysid_rows);
     const auto P = static_cast<hsize_t>(s.sysid_names.size());
     w.attr(sysid, "parameter_names", s.sysid_names);
-    if (series) {
+    if (series && streamed == nullptr) {
       w.dataset(sysid, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S}, s.sysid_t.data());
       w.dataset(sysid, "estimate", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S, P}, s.sysid_estimate.data());
       w.dataset(sysid, "bound", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S, P}, s.sysid_bound.data());
@@ -627,29 +670,42 @@ std::vector<unsigned char> take_image(Handle& file) {
   return image;
 }
 
+void write_stage(const Writer& w, const Group& stages, std::size_t i, const StageRecord& s) {
+  write_stage_body(w, w.group(stages, std::to_string(i)), s, nullptr);
+}
+
+/// The root attributes but the digests.
+void write_root_attributes(const Writer& w, const Group& root, const RunRecord& run) {
+  w.attr(root, "scl_version", run.scl_version);
+  w.attr(root, "seed", run.seed);
+  w.attr(root, "config", run.config_yaml);
+  w.attr(root, "config_name", run.config_name);
+  w.attr(root, "complete", run.complete);
+  w.attr(root, "stage_count", static_cast<int>(run.stages.size()));
+  // The stages' record level when they share one, else "mixed" (each stage says its own).
+  std::string level = run.stages.empty() ? "full" : experiment::to_string(run.stages[0].record.level);
+  for (const StageRecord& st : run.stages)
+    if (st.record != run.stages[0].record) level = "mixed";
+  w.attr(root, "record_level", level);
+}
+
+/// Provenance and integrity (read_summary, verify_result): what made the run, and a digest of
+/// every dataset's shape and bytes. Written last.
+void write_digests(const Writer& w, const Group& root, const RunRecord& run) {
+  w.attr(root, "config_sha256", Sha256::of(run.config_yaml));
+  w.attr(root, "data_sha256", w.data_digest());
+}
+
 std::vector<unsigned char> build_file(const RunRecord& run, const std::string& name) {
   const Writer w;
   Handle file = create_file(name, data_bytes(run) + (std::size_t{64} << 10) * (run.stages.size() + 1));
   {
     const Group root{checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"),
                      "/"};
-    w.attr(root, "scl_version", run.scl_version);
-    w.attr(root, "seed", run.seed);
-    w.attr(root, "config", run.config_yaml);
-    w.attr(root, "config_name", run.config_name);
-    w.attr(root, "complete", run.complete);
-    w.attr(root, "stage_count", static_cast<int>(run.stages.size()));
-    // The stages' record level when they share one, else "mixed" (each stage says its own).
-    std::string level = run.stages.empty() ? "full" : experiment::to_string(run.stages[0].record.level);
-    for (const StageRecord& st : run.stages)
-      if (st.record != run.stages[0].record) level = "mixed";
-    w.attr(root, "record_level", level);
+    write_root_attributes(w, root, run);
     const Group stages = w.group(root, "stages");
     for (std::size_t i = 0; i < run.stages.size(); ++i) write_stage(w, stages, i, run.stages[i]);
-    // Provenance and integrity (read_summary, verify_result): what made the run, and a digest
-    // of every dataset's shape and bytes.
-    w.attr(root, "config_sha256", Sha256::of(run.config_yaml));
-    w.attr(root, "data_sha256", w.data_digest());
+    write_digests(w, root, run);
   }
   return take_image(file);
 }
@@ -766,6 +822,482 @@ void write_hdf5(const RunRecord& run, const std::string& path) {
 void write_summary_hdf5(const std::vector<SummaryRow>& rows, const std::string& path) {
   write_atomically(path, [&](const std::string& name) { return build_summary_file(rows, name); });
 }
+
+// ---------------------------------------------------------------------------------------------
+// Streamed writes (ResultStream).
+
+namespace {
+
+/// A chunked dataset of a streamed series, extended by each block: rows of `row_` elements (the
+/// extents after the first). Its digest (detail::dataset_digest) is computed as the blocks arrive
+/// for the expected final extent and recomputed from the file if the series ends elsewhere. A
+/// series without columns has no chunks: it is created at finish() with its final extent.
+class StreamedDataset {
+ public:
+  StreamedDataset() = default;
+  StreamedDataset(const StreamedDataset&) = delete;
+  StreamedDataset& operator=(const StreamedDataset&) = delete;
+
+  void create(const Group& parent, const std::string& name, hid_t file_type, hid_t mem_type,
+              std::initializer_list<hsize_t> row, hsize_t chunk_rows, hsize_t expected_rows,
+              bool compress, int level) {
+    parent_ = &parent;
+    name_ = name;
+    path_ = parent.child(name);
+    file_type_ = file_type;
+    mem_type_ = mem_type;
+    rank_ = 1 + static_cast<int>(row.size());
+    dims_[0] = 0;
+    row_elems_ = 1;
+    int i = 1;
+    for (hsize_t d : row) {
+      dims_[i++] = d;
+      row_elems_ *= d;
+    }
+    row_bytes_ = row_elems_ * H5Tget_size(mem_type);
+    expected_ = expected_rows;
+    put(static_cast<std::uint64_t>(rank_));
+    put(expected_rows);
+    for (int j = 1; j < rank_; ++j) put(dims_[j]);
+    if (row_elems_ == 0) return;  // no chunks; created by finish()
+    hsize_t max_dims[H5S_MAX_RANK], chunk[H5S_MAX_RANK];
+    for (int j = 0; j < rank_; ++j) max_dims[j] = chunk[j] = dims_[j];
+    max_dims[0] = H5S_UNLIMITED;
+    chunk[0] = std::max<hsize_t>(1, chunk_rows);
+    Handle space = checked(H5Screate_simple(rank_, dims_, max_dims), H5Sclose, path_ + ": create dataspace");
+    Handle dcpl = checked(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, path_ + ": create dataset property list");
+    check(H5Pset_obj_track_times(dcpl.get(), false), path_ + ": disable dataset timestamps");
+    check(H5Pset_chunk(dcpl.get(), rank_, chunk), path_ + ": set chunks");
+    if (compress) {
+      check(H5Pset_shuffle(dcpl.get()), path_ + ": set shuffle filter");
+      check(H5Pset_deflate(dcpl.get(), static_cast<unsigned>(level)), path_ + ": set deflate filter");
+    }
+    // No chunk cache: every block is written as whole chunks (stream_block_rows), straight to the
+    // file; the cache would only hold memory.
+    Handle dapl = checked(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose, path_ + ": create access property list");
+    check(H5Pset_chunk_cache(dapl.get(), 0, 0, 1.0), path_ + ": set chunk cache");
+    set_ = checked(H5Dcreate2(parent.id(), name.c_str(), file_type, space.get(), H5P_DEFAULT, dcpl.get(),
+                              dapl.get()),
+                   H5Dclose, path_ + ": create dataset");
+  }
+
+  /// Appends `rows` rows from contiguous row-major `data`. Allocates nothing of ours (libhdf5
+  /// allocates inside).
+  void append(const void* data, hsize_t rows) {
+    if (rows == 0) return;
+    hsize_t start[H5S_MAX_RANK] = {}, count[H5S_MAX_RANK];
+    start[0] = dims_[0];
+    count[0] = rows;
+    for (int j = 1; j < rank_; ++j) count[j] = dims_[j];
+    dims_[0] += rows;
+    if (dims_[0] <= expected_) {
+      sha_.update(data, static_cast<std::size_t>(rows * row_bytes_));
+    }
+    if (row_elems_ == 0) return;
+    if (H5Dset_extent(set_.get(), dims_) < 0) detail::fail(path_ + ": extend dataset");
+    const hid_t file_space = H5Dget_space(set_.get());
+    if (file_space < 0) detail::fail(path_ + ": dataspace");
+    const Handle file_space_handle(file_space, H5Sclose);
+    if (H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start, nullptr, count, nullptr) < 0)
+      detail::fail(path_ + ": select rows");
+    const hid_t mem_space = H5Screate_simple(rank_, count, nullptr);
+    if (mem_space < 0) detail::fail(path_ + ": memory dataspace");
+    const Handle mem_space_handle(mem_space, H5Sclose);
+    if (H5Dwrite(set_.get(), mem_type_, mem_space, file_space, H5P_DEFAULT, data) < 0)
+      detail::fail(path_ + ": write rows");
+  }
+
+  /// The final extent is the rows appended: records the digest with `w` and closes the dataset.
+  void finish(const Writer& w) {
+    if (parent_ == nullptr) return;  // never created (a level without this series)
+    if (row_elems_ == 0) {  // no columns: the dataset appears now, with its extent
+      hsize_t* d = dims_;
+      switch (rank_) {
+        case 2: w.dataset(*parent_, name_, file_type_, mem_type_, {d[0], d[1]}, nullptr); break;
+        case 3: w.dataset(*parent_, name_, file_type_, mem_type_, {d[0], d[1], d[2]}, nullptr); break;
+        default: w.dataset(*parent_, name_, file_type_, mem_type_, {d[0]}, nullptr); break;
+      }
+      parent_ = nullptr;
+      return;
+    }
+    w.set_digest(path_, dims_[0] == expected_ ? sha_.hex() : digest_from_file());
+    check(set_.close(), path_ + ": close dataset");
+    parent_ = nullptr;
+  }
+
+ private:
+  void put(std::uint64_t v) {
+    unsigned char le[8];
+    for (int i = 0; i < 8; ++i) le[i] = static_cast<unsigned char>(v >> (8 * i));
+    sha_.update(le, 8);
+  }
+
+  /// detail::dataset_digest of the rows written, read back chunk by chunk (a stage that ended
+  /// before its expected extent: interrupted, diverged, or fewer updates than epochs).
+  std::string digest_from_file() {
+    Sha256 h;
+    const auto put_to = [&](std::uint64_t v) {
+      unsigned char le[8];
+      for (int i = 0; i < 8; ++i) le[i] = static_cast<unsigned char>(v >> (8 * i));
+      h.update(le, 8);
+    };
+    put_to(static_cast<std::uint64_t>(rank_));
+    for (int j = 0; j < rank_; ++j) put_to(dims_[j]);
+    const hsize_t block = std::max<hsize_t>(1, (hsize_t{4} << 20) / std::max<hsize_t>(1, row_bytes_));
+    std::vector<unsigned char> buffer(static_cast<std::size_t>(std::min(block, dims_[0]) * row_bytes_));
+    Handle file_space = checked(H5Dget_space(set_.get()), H5Sclose, path_ + ": dataspace");
+    for (hsize_t first = 0; first < dims_[0]; first += block) {
+      hsize_t start[H5S_MAX_RANK] = {}, count[H5S_MAX_RANK];
+      start[0] = first;
+      count[0] = std::min(block, dims_[0] - first);
+      for (int j = 1; j < rank_; ++j) count[j] = dims_[j];
+      check(H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, start, nullptr, count, nullptr),
+            path_ + ": select rows");
+      Handle mem_space = checked(H5Screate_simple(rank_, count, nullptr), H5Sclose, path_ + ": memory dataspace");
+      check(H5Dread(set_.get(), mem_type_, mem_space.get(), file_space.get(), H5P_DEFAULT, buffer.data()),
+            path_ + ": read back rows");
+      h.update(buffer.data(), static_cast<std::size_t>(count[0] * row_bytes_));
+    }
+    return h.hex();
+  }
+
+  const Group* parent_{nullptr};
+  std::string name_, path_;
+  hid_t file_type_{-1}, mem_type_{-1};
+  int rank_{1};
+  hsize_t dims_[H5S_MAX_RANK] = {};
+  hsize_t row_elems_{0}, row_bytes_{0}, expected_{0};
+  Sha256 sha_;
+  Handle set_;
+};
+
+}  // namespace
+
+class ResultStream::Impl {
+ public:
+  Impl(const std::string& path, std::uint64_t reserve, const StreamOptions& options)
+      : path_(path), tmp_(fmt::format("{}.tmp.{}", path, ::getpid())), options_(options) {
+    const auto fail = [&](const char* step, int err) {
+      throw RunError(fmt::format("{}: cannot write result: {} {}: {}", path_, step, tmp_, error_text(err)));
+    };
+    // RLIMIT_FSIZE is not checked by a reservation that keeps the size: check it here (the
+    // writes beyond it would fail inside libhdf5 with EFBIG).
+    rlimit fsize{};
+    if (::getrlimit(RLIMIT_FSIZE, &fsize) == 0 && fsize.rlim_cur != RLIM_INFINITY && reserve > fsize.rlim_cur)
+      throw RunError(fmt::format("{}: cannot write result: reserve {} bytes for {}: {} (RLIMIT_FSIZE is {} bytes)",
+                                 path_, reserve, tmp_, error_text(EFBIG), fsize.rlim_cur));
+    try {
+      guarded([&] {
+        writer_ = std::make_unique<Writer>();
+        Handle fcpl = checked(H5Pcreate(H5P_FILE_CREATE), H5Pclose, "create file creation property list");
+        check(H5Pset_obj_track_times(fcpl.get(), false), "disable root group timestamps");
+        Handle fapl = checked(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "create file access property list");
+        check(H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG), "set file close degree");
+        check(H5Pset_fapl_sec2(fapl.get()), "set file driver");
+        file_ = checked(H5Fcreate(tmp_.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose,
+                        "create file " + tmp_);
+      });
+    } catch (...) {
+      abort();
+      throw;
+    }
+    // The reservation: blocks for the whole file beyond its (still tiny) end, so that libhdf5's
+    // writes need no new space. A file system without fallocate(2) gets none (best effort).
+    fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CLOEXEC);
+    if (fd_ < 0) {
+      const int err = errno;
+      abort();
+      fail("open", err);
+    }
+    if (reserve > 0 && ::fallocate(fd_, FALLOC_FL_KEEP_SIZE, 0, static_cast<off_t>(reserve)) != 0 &&
+        errno != EOPNOTSUPP && errno != ENOSYS) {
+      const int err = errno;
+      abort();
+      throw RunError(fmt::format("{}: cannot write result: reserve {} bytes for {}: {}", path_, reserve, tmp_,
+                                 error_text(err)));
+    }
+    reserved_ = reserve;
+    try {
+      guarded([&] {
+        root_ = Group{checked(H5Gopen2(file_.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"), "/"};
+        stages_ = writer_->group(root_, "stages");
+      });
+    } catch (...) {
+      abort();
+      throw;
+    }
+  }
+
+  ~Impl() { abort(); }
+
+  /// Runs `f` under lib/io's lock with HDF5's printing off; an HDF5 error becomes a RunError.
+  template <class F>
+  void guarded(F&& f) {
+    const std::lock_guard<std::mutex> lock(detail::library_mutex());
+    const detail::SilenceErrors silence;
+    try {
+      f();
+    } catch (const detail::Hdf5Error& e) {
+      throw RunError(fmt::format("{}: cannot write result: {}", path_, e.what()));
+    }
+  }
+
+  void begin_stage(int index, const StageRecord& head, const experiment::StreamExpectation& expect) {
+    guarded([&] {
+      stage_ = std::make_unique<Stage>();
+      Stage& st = *stage_;
+      st.group = writer_->group(stages_, std::to_string(index));
+      st.safety = writer_->group(st.group, "safety");
+      st.sysid = writer_->group(st.group, "sysid");
+      st.series = head.record.level != experiment::RecordLevel::kSummary;
+      if (!st.series) return;
+      st.kernel = writer_->group(st.group, "kernel");
+      const auto N = static_cast<hsize_t>(expect.step_rows);
+      const auto chunk = static_cast<hsize_t>(experiment::stream_block_rows(expect.step_rows, experiment::kStreamBlockRows));
+      const bool f = options_.compress_floats, i = options_.compress_integers;
+      const int level = options_.deflate_level;
+      const auto cols = [](const experiment::RowMatrix& m) { return static_cast<hsize_t>(m.cols()); };
+      const Group& g = st.group;
+      st.t.create(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {}, chunk, N, f, level);
+      st.episode.create(g, "episode", H5T_STD_I32LE, H5T_NATIVE_INT, {}, chunk, N, i, level);
+      st.x.create(g, "x", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {cols(head.x)}, chunk, N, f, level);
+      st.x_meas.create(g, "x_meas", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {cols(head.x_meas)}, chunk, N, f, level);
+      st.r.create(g, "r", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {cols(head.r)}, chunk, N, f, level);
+      st.u.create(g, "u", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {cols(head.u)}, chunk, N, f, level);
+      st.u_agent.create(g, "u_agent", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {cols(head.u_agent)}, chunk, N, f, level);
+      st.cost.create(g, "cost", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {}, chunk, N, f, level);
+      const Group& s = st.safety;
+      st.mode.create(s, "mode", H5T_STD_I8LE, H5T_NATIVE_INT8, {}, chunk, N, i, level);
+      // As write_safety_series: the SSS has a column per restricted state (0 when the record has
+      // no SSS columns of that count).
+      const auto r = static_cast<hsize_t>(head.restricted_names.size());
+      const hsize_t sss = cols(head.sss_lower) == r ? r : 0;
+      st.sss_lower.create(s, "sss_lower", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {sss}, chunk, N, f, level);
+      st.sss_upper.create(s, "sss_upper", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {sss}, chunk, N, f, level);
+      st.backup_steps_left.create(s, "backup_steps_left", H5T_STD_I32LE, H5T_NATIVE_INT32, {}, chunk, N, i, level);
+      st.candidates_tried.create(s, "candidates_tried", H5T_STD_I32LE, H5T_NATIVE_INT32, {}, chunk, N, i, level);
+      st.backup_index.create(s, "backup_index", H5T_STD_I32LE, H5T_NATIVE_INT32, {}, chunk, N, i, level);
+      st.backup_source.create(s, "backup_source", H5T_STD_I8LE, H5T_NATIVE_INT8, {}, chunk, N, i, level);
+      const auto S = static_cast<hsize_t>(expect.sysid_rows);
+      const auto sysid_chunk =
+          static_cast<hsize_t>(experiment::stream_block_rows(expect.sysid_rows, experiment::kStreamBlockRows));
+      const auto P = static_cast<hsize_t>(head.sysid_names.size());
+      const Group& y = st.sysid;
+      st.sysid_t.create(y, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {}, sysid_chunk, S, f, level);
+      st.estimate.create(y, "estimate", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {P}, sysid_chunk, S, f, level);
+      st.bound.create(y, "bound", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {P}, sysid_chunk, S, f, level);
+      st.coverage.create(y, "coverage", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {}, sysid_chunk, S, f, level);
+      st.expected_updates = static_cast<hsize_t>(std::max<std::int64_t>(0, expect.update_rows));
+      st.update_chunk =
+          static_cast<hsize_t>(experiment::stream_block_rows(expect.update_rows, experiment::kStreamBlockUpdates));
+    });
+  }
+
+  void steps(const StageRecord& b, std::int64_t count) {
+    guarded([&] {
+      Stage& st = *stage_;
+      const auto n = static_cast<hsize_t>(count);
+      st.t.append(b.t.data(), n);
+      st.episode.append(b.episode.data(), n);
+      st.x.append(b.x.data(), n);
+      st.x_meas.append(b.x_meas.data(), n);
+      st.r.append(b.r.data(), n);
+      st.u.append(b.u.data(), n);
+      st.u_agent.append(b.u_agent.data(), n);
+      st.cost.append(b.cost.data(), n);
+      st.mode.append(b.safety_mode.data(), n);
+      st.sss_lower.append(b.sss_lower.data(), n);
+      st.sss_upper.append(b.sss_upper.data(), n);
+      st.backup_steps_left.append(b.backup_steps_left.data(), n);
+      st.candidates_tried.append(b.candidates_tried.data(), n);
+      st.backup_index.append(b.backup_index.data(), n);
+      st.backup_source.append(b.backup_source.data(), n);
+    });
+  }
+
+  void identifications(const StageRecord& b, std::int64_t count) {
+    guarded([&] {
+      Stage& st = *stage_;
+      const auto n = static_cast<hsize_t>(count);
+      st.sysid_t.append(b.sysid_t.data(), n);
+      st.estimate.append(b.sysid_estimate.data(), n);
+      st.bound.append(b.sysid_bound.data(), n);
+      st.coverage.append(b.sysid_coverage.data(), n);
+    });
+  }
+
+  void updates(const StageRecord& b, std::size_t count) {
+    if (count == 0) return;
+    guarded([&] {
+      Stage& st = *stage_;
+      if (!st.kernel_created) create_kernel(b, &b.updates.front());
+      const KernelShape& k = st.kernel_shape;
+      const auto hs = static_cast<std::size_t>(k.h_rows * k.h_cols), ks = static_cast<std::size_t>(k.k_rows * k.k_cols);
+      if (st.u_t.size() < count) {  // sized for a block at the first one; a larger block is not reached
+        for (auto* v : {&st.u_t, &st.u_condition, &st.u_gain_error, &st.u_radius}) v->resize(count);
+        for (auto* v : {&st.u_status, &st.u_rank}) v->resize(count);
+        st.u_H.resize(count * hs);
+        st.u_K.resize(count * ks);
+      }
+      for (std::size_t j = 0; j < count; ++j) {
+        const experiment::KernelUpdate& u = b.updates[j];
+        st.u_t[j] = u.t;
+        st.u_status[j] = u.status;
+        st.u_rank[j] = u.rank;
+        st.u_condition[j] = u.condition;
+        st.u_gain_error[j] = u.gain_error;
+        st.u_radius[j] = u.closed_loop_radius;
+        Eigen::Map<RowMatrix>(st.u_H.data() + j * hs, k.h_rows, k.h_cols) = u.H;
+        Eigen::Map<RowMatrix>(st.u_K.data() + j * ks, k.k_rows, k.k_cols) = u.K;
+      }
+      const auto n = static_cast<hsize_t>(count);
+      st.k_t.append(st.u_t.data(), n);
+      st.k_H.append(st.u_H.data(), n);
+      st.k_K.append(st.u_K.data(), n);
+      st.k_status.append(st.u_status.data(), n);
+      st.k_condition.append(st.u_condition.data(), n);
+      st.k_rank.append(st.u_rank.data(), n);
+      st.k_gain_error.append(st.u_gain_error.data(), n);
+      st.k_radius.append(st.u_radius.data(), n);
+    });
+  }
+
+  void end_stage(const StageRecord& rec) {
+    guarded([&] {
+      Stage& st = *stage_;
+      if (st.series) {
+        if (!st.kernel_created) create_kernel(rec, nullptr);
+        for (StreamedDataset* d : {&st.t, &st.episode, &st.x, &st.x_meas, &st.r, &st.u, &st.u_agent, &st.cost,
+                                   &st.mode, &st.sss_lower, &st.sss_upper, &st.backup_steps_left,
+                                   &st.candidates_tried, &st.backup_index, &st.backup_source, &st.sysid_t,
+                                   &st.estimate, &st.bound, &st.coverage, &st.k_t, &st.k_H, &st.k_K,
+                                   &st.k_status, &st.k_condition, &st.k_rank, &st.k_gain_error, &st.k_radius})
+          d->finish(*writer_);
+      }
+      const StreamedGroups groups{st.series ? &st.kernel : nullptr, &st.safety, &st.sysid};
+      write_stage_body(*writer_, st.group, rec, &groups);
+      stage_.reset();
+    });
+  }
+
+  void commit(const RunRecord& run) {
+    guarded([&] {
+      write_root_attributes(*writer_, root_, run);
+      write_digests(*writer_, root_, run);
+      stages_ = Group{};
+      root_ = Group{};
+      check(file_.close(), "close file");
+      writer_.reset();
+    });
+    release_reservation();
+    if (std::rename(tmp_.c_str(), path_.c_str()) != 0) {
+      const int err = errno;
+      ::unlink(tmp_.c_str());
+      throw RunError(fmt::format("{}: cannot write result: rename from {}: {}", path_, tmp_, error_text(err)));
+    }
+    committed_ = true;
+  }
+
+  const std::string& temporary() const { return tmp_; }
+
+ private:
+  struct Stage {
+    Group group, kernel, safety, sysid;
+    bool series{false};
+    StreamedDataset t, episode, x, x_meas, r, u, u_agent, cost;
+    StreamedDataset mode, sss_lower, sss_upper, backup_steps_left, candidates_tried, backup_index, backup_source;
+    StreamedDataset sysid_t, estimate, bound, coverage;
+    StreamedDataset k_t, k_H, k_K, k_status, k_condition, k_rank, k_gain_error, k_radius;
+    bool kernel_created{false};
+    KernelShape kernel_shape{0, 0, 0, 0};
+    hsize_t expected_updates{0}, update_chunk{1};
+    std::vector<double> u_t, u_condition, u_gain_error, u_radius, u_H, u_K;  ///< a block, row-major
+    std::vector<std::int32_t> u_status, u_rank;
+  };
+
+  /// kernel/{t,H,K,status,condition,rank,gain_error,closed_loop_radius}, shaped by the first
+  /// update (or, without one, as write_kernel_updates does); staging buffers for one block.
+  void create_kernel(const StageRecord& s, const experiment::KernelUpdate* first) {
+    Stage& st = *stage_;
+    st.kernel_shape = kernel_shape(s, first);
+    const KernelShape& k = st.kernel_shape;
+    const hsize_t U = st.expected_updates, c = st.update_chunk;
+    const bool f = options_.compress_floats, i = options_.compress_integers;
+    const int level = options_.deflate_level;
+    const Group& g = st.kernel;
+    st.k_t.create(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {}, c, U, f, level);
+    st.k_H.create(g, "H", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+                  {static_cast<hsize_t>(k.h_rows), static_cast<hsize_t>(k.h_cols)}, c, U, f, level);
+    st.k_K.create(g, "K", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+                  {static_cast<hsize_t>(k.k_rows), static_cast<hsize_t>(k.k_cols)}, c, U, f, level);
+    st.k_status.create(g, "status", H5T_STD_I32LE, H5T_NATIVE_INT32, {}, c, U, i, level);
+    st.k_condition.create(g, "condition", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {}, c, U, f, level);
+    st.k_rank.create(g, "rank", H5T_STD_I32LE, H5T_NATIVE_INT32, {}, c, U, i, level);
+    st.k_gain_error.create(g, "gain_error", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {}, c, U, f, level);
+    st.k_radius.create(g, "closed_loop_radius", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {}, c, U, f, level);
+    const auto block = static_cast<std::size_t>(c);
+    for (auto* v : {&st.u_t, &st.u_condition, &st.u_gain_error, &st.u_radius}) v->resize(block);
+    for (auto* v : {&st.u_status, &st.u_rank}) v->resize(block);
+    st.u_H.resize(block * static_cast<std::size_t>(k.h_rows * k.h_cols));
+    st.u_K.resize(block * static_cast<std::size_t>(k.k_rows * k.k_cols));
+    st.kernel_created = true;
+  }
+
+  /// Frees the reserved blocks beyond the file's end (the reservation kept the size).
+  void release_reservation() {
+    if (fd_ < 0) return;
+    struct stat st {};
+    if (reserved_ > 0 && ::fstat(fd_, &st) == 0 && static_cast<std::uint64_t>(st.st_size) < reserved_)
+      (void)::fallocate(fd_, FALLOC_FL_PUNCH_HOLE | FALLOC_FL_KEEP_SIZE, st.st_size,
+                        static_cast<off_t>(reserved_ - static_cast<std::uint64_t>(st.st_size)));
+    ::close(fd_);
+    fd_ = -1;
+  }
+
+  /// Not committed: closes everything and removes the temporary.
+  void abort() noexcept {
+    if (committed_) return;
+    try {
+      const std::lock_guard<std::mutex> lock(detail::library_mutex());
+      const detail::SilenceErrors silence;
+      stage_.reset();
+      stages_ = Group{};
+      root_ = Group{};
+      file_.close();
+      writer_.reset();
+    } catch (...) {
+    }
+    if (fd_ >= 0) ::close(fd_);
+    fd_ = -1;
+    ::unlink(tmp_.c_str());
+    committed_ = true;  // nothing left to undo
+  }
+
+  std::string path_, tmp_;
+  StreamOptions options_;
+  Handle file_;  // first: closed last
+  std::unique_ptr<Writer> writer_;
+  Group root_, stages_;
+  std::unique_ptr<Stage> stage_;
+  int fd_{-1};
+  std::uint64_t reserved_{0};
+  bool committed_{false};
+};
+
+ResultStream::ResultStream(const std::string& path, std::uint64_t reserve, const StreamOptions& options)
+    : impl_(std::make_unique<Impl>(path, reserve, options)) {}
+ResultStream::~ResultStream() = default;
+void ResultStream::begin_stage(int index, const StageRecord& head, const experiment::StreamExpectation& expect) {
+  impl_->begin_stage(index, head, expect);
+}
+void ResultStream::steps(const StageRecord& block, std::int64_t count) { impl_->steps(block, count); }
+void ResultStream::identifications(const StageRecord& block, std::int64_t count) {
+  impl_->identifications(block, count);
+}
+void ResultStream::updates(const StageRecord& block, std::size_t count) { impl_->updates(block, count); }
+void ResultStream::end_stage(int /*index*/, const StageRecord& rec) { impl_->end_stage(rec); }
+void ResultStream::commit(const RunRecord& run) { impl_->commit(run); }
+const std::string& ResultStream::temporary() const { return impl_->temporary(); }
 
 void ensure_writable(const std::string& path) {
   namespace fs = std::filesystem;

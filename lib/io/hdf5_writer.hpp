@@ -4,6 +4,7 @@
 // layout. HDF5 itself is confined to lib/io/*.cpp.
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <string>
 
 #include "io/summary_table.hpp"
@@ -49,6 +50,62 @@ namespace scl::io {
 ///   reason>" if libhdf5 fails to build the file, or "<path>: inconsistent record: <rule>" when
 ///   the record's sizes contradict each other (checked before anything is written).
 void write_hdf5(const experiment::RunRecord& run, const std::string& path);
+
+/// How a ResultStream stores its streamed series.
+struct StreamOptions {
+  /// shuffle + deflate on the floating-point series (t, x, x_meas, r, u, u_agent, cost, the SSS,
+  /// sysid, kernel): off by default, since the noisy doubles gain 1.2-1.5x for 20-30 % more wall
+  /// time (docs/campaigns.md, "Streamed full-level runs").
+  bool compress_floats{false};
+  /// shuffle + deflate on the integer series (episode, safety/*, kernel/status and rank): on,
+  /// since they are nearly constant (10-100x smaller) and cheap to compress.
+  bool compress_integers{true};
+  int deflate_level{1};
+};
+
+/// Writes a run's result file while the run goes: an experiment::RecordSink (RunOptions::sink)
+/// that appends each block of a stage's per-step series, identification rows and kernel updates
+/// to chunked datasets of "<path>.tmp.<pid>" (the sec2 driver: a real file), then commit() writes
+/// the root attributes and the digests, closes the file and renames it to `path`. The file holds
+/// the values write_hdf5 would write (bitwise; only the streamed datasets' layout differs: chunked,
+/// some compressed, see StreamOptions) and the same `data_sha256`, digested as the blocks arrive
+/// (re-read from the file only for a stage that ended early).
+///
+/// Failure: libhdf5 1.10 cannot recover from an I/O error inside it (see write_hdf5), so the
+/// constructor reserves `reserve` bytes for the temporary before any work (fallocate, kept size;
+/// refused with the strerror of ENOSPC or EFBIG, the latter when RLIMIT_FSIZE is below it):
+/// with `reserve` an upper estimate of the file (experiment::estimate_run_disk) libhdf5's writes
+/// land in reserved blocks and do not fail for want of space. Any error (HDF5, rename) throws;
+/// a stream destroyed without commit() (an exception, an interrupted sweep run) removes its
+/// temporary, and nothing appears at `path`. A kill -9 leaves "<path>.tmp.<pid>", which is never a
+/// result (scl sweep --resume removes it; merge reads only "<name>-seed<N>.h5").
+/// Thread-safe across streams (lib/io's mutex is taken per call).
+class ResultStream final : public experiment::RecordSink {
+ public:
+  /// @throws scl::RunError "<path>: cannot write result: <step> <tmp>: <reason>".
+  ResultStream(const std::string& path, std::uint64_t reserve, const StreamOptions& options = {});
+  ~ResultStream() override;
+  ResultStream(const ResultStream&) = delete;
+  ResultStream& operator=(const ResultStream&) = delete;
+
+  void begin_stage(int index, const experiment::StageRecord& head,
+                   const experiment::StreamExpectation& expect) override;
+  void steps(const experiment::StageRecord& block, std::int64_t count) override;
+  void identifications(const experiment::StageRecord& block, std::int64_t count) override;
+  void updates(const experiment::StageRecord& block, std::size_t count) override;
+  void end_stage(int index, const experiment::StageRecord& rec) override;
+
+  /// Writes the root attributes of `run` (whose stages went through this stream, in order) and
+  /// the digests, closes the file and renames it to the path. @throws scl::RunError.
+  void commit(const experiment::RunRecord& run);
+
+  /// The temporary's name, "<path>.tmp.<pid>".
+  const std::string& temporary() const;
+
+ private:
+  class Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 /// Creates the parent directories of `path` if needed and checks that a file can be created
 /// there (creates and removes a probe file).
