@@ -23,6 +23,7 @@ struct RunArgs {
   std::vector<std::string> sets;
   std::string max_memory;
   std::string record;  ///< --record: "" (the config's, else full), full, summary, decimated:N
+  std::string compress;  ///< --compress: "" (integers), integers, all, none
 };
 
 int run_command(const RunArgs& args, const Globals& globals) {
@@ -30,6 +31,7 @@ int run_command(const RunArgs& args, const Globals& globals) {
   const experiment::RunSpec spec =
       load_spec(args.config, args.sets, args.seed, record_options(args.record, experiment::RecordSpec{}));
   check_memory(spec, memory_limit(args.max_memory));  // refuse before any work
+  const io::StreamOptions stream_opts = stream_options(args.compress);
   const std::string out = args.out.empty() ? default_output_path(spec) : args.out;
   check_output_file(out, spec.source);
   io::ensure_writable(out);  // fail before the run, not after it
@@ -38,7 +40,7 @@ int run_command(const RunArgs& args, const Globals& globals) {
   install_signal_handlers();
   // The series go to "<out>.tmp.<pid>" as the run goes, in space reserved now (the disk
   // estimate, checked above); the file is renamed to `out` only when complete or interrupted.
-  io::ResultStream stream(out, experiment::estimate_run_disk(spec));
+  io::ResultStream stream(out, experiment::estimate_run_disk(spec), stream_opts);
   Progress progress(!globals.quiet);
   experiment::RunOptions opts;
   opts.sink = &stream;
@@ -76,6 +78,7 @@ void add_run_command(CLI::App& app, Globals& globals) {
                   "step), summary (metrics, final kernel, gain and model, update history; no per-step "
                   "series) or decimated:N (the per-step series every N-th step); default: the config's "
                   "record:, else full");
+  cmd->add_option("--compress", args->compress, kCompressHelp);
   cmd->add_option("--max-memory", args->max_memory,
                   "refuse the run if its memory estimate exceeds this (e.g. 4G; default 2G, capped by ulimit -v/-d)");
   std::string footer =

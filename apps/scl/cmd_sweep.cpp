@@ -44,6 +44,7 @@ struct SweepArgs {
   std::vector<std::string> sets;
   std::string shard;  ///< "i/n": this process runs share i (0-based) of n
   std::string record;  ///< --record: "" (the config's, else summary), full, summary, decimated:N
+  std::string compress;  ///< --compress: "" (integers), integers, all, none
   bool resume{false};
   std::string emit_slurm;  ///< write a submission script instead of running
   int slurm_shards{4};
@@ -85,6 +86,7 @@ int emit_slurm(const SweepArgs& a, const std::string& self) {
   std::string sets;
   for (const auto& s : a.sets) sets += " --set " + shell_quote(s);
   if (!a.record.empty()) sets += " --record " + shell_quote(a.record);
+  if (!a.compress.empty()) sets += " --compress " + shell_quote(a.compress);
   const std::string part = a.slurm_partition.empty() ? "" : "#SBATCH --partition=" + a.slurm_partition + "\n";
   std::string shards;
   for (int i = 0; i < a.slurm_shards; ++i) shards += " " + shell_quote(out + "/shard-" + std::to_string(i));
@@ -184,6 +186,7 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
   sweep_default.level = experiment::RecordLevel::kSummary;
   const experiment::RunSpec base =
       load_spec(args.config, args.sets, std::nullopt, record_options(args.record, sweep_default));
+  const io::StreamOptions stream_opts = stream_options(args.compress);
   if (!args.emit_slurm.empty())
     return emit_slurm(args, std::filesystem::canonical("/proc/self/exe").string());
   const std::filesystem::path dir(args.out);
@@ -280,7 +283,7 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
       }
       try {
         // Streamed to "<file>.tmp.<pid>" (the disk estimate reserved), renamed when complete.
-        io::ResultStream stream(file.string(), experiment::estimate_run_disk(spec));
+        io::ResultStream stream(file.string(), experiment::estimate_run_disk(spec), stream_opts);
         experiment::RunOptions opts;
         opts.stop = &stop_flag();
         opts.sink = &stream;
@@ -364,6 +367,7 @@ void add_sweep_command(CLI::App& app, Globals& globals) {
                   "decimated:N (the per-step series every N-th step). Default: the config's record:, "
                   "else summary, because a sweep is read for its rates and metrics (summary.csv, scl "
                   "stats), which every level keeps exactly; rerun a seed with scl run for its series");
+  cmd->add_option("--compress", args->compress, kCompressHelp);
   cmd->add_option("--shard", args->shard, "run only share i of n (0-based), e.g. 2/4: a contiguous block of the seeds");
   cmd->add_flag("--resume", args->resume, "skip runs whose result file is complete (their metrics are read back)");
   cmd->add_option("--emit-slurm", args->emit_slurm, "write a Slurm submission script (job array + dependent merge) instead of running");

@@ -158,6 +158,20 @@ void check_output_file(const std::string& out, const std::string& config_file) {
   if (!config_file.empty() && fs::equivalent(out, config_file, ec) && !ec) refuse("the config file");
 }
 
+io::StreamOptions stream_options(const std::string& option) {
+  io::StreamOptions o;
+  if (option.empty() || option == "integers") return o;
+  if (option == "all") {
+    o.compress_floats = true;
+    return o;
+  }
+  if (option == "none") {
+    o.compress_integers = false;
+    return o;
+  }
+  throw InputError("--compress: expected integers, all or none, got \"" + option + "\"");
+}
+
 std::string default_output_path(const experiment::RunSpec& spec) {
   const std::time_t now = std::time(nullptr);
   std::tm tm{};

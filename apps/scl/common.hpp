@@ -57,6 +57,16 @@ void check_disk(const experiment::RunSpec& spec, const std::string& out, std::ui
 /// file `config_file` itself. A missing path or an existing regular file is fine.
 void check_output_file(const std::string& out, const std::string& config_file);
 
+/// The streamed series' compression from --compress: "integers" (default: shuffle + deflate on
+/// the integer series only), "all" (the floating-point series too) or "none".
+/// @throws InputError for another value.
+io::StreamOptions stream_options(const std::string& option);
+inline constexpr const char* kCompressHelp =
+    "compression of the streamed series (shuffle + deflate 1): integers (default: the nearly "
+    "constant episode, safety and status series, 10-100x smaller for ~1 % wall), all (the "
+    "floating-point series too: 1.1-1.3x smaller files on noisy runs, more on noise-free ones, "
+    "for 20-50 % more wall; docs/campaigns.md) or none";
+
 /// results/<config name>/<UTC time>-seed<N>.h5
 std::string default_output_path(const experiment::RunSpec& spec);
 

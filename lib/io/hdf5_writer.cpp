@@ -973,6 +973,8 @@ class StreamedDataset {
 
 }  // namespace
 
+constexpr unsigned kChunkBTreeK = 4;
+
 class ResultStream::Impl {
  public:
   Impl(const std::string& path, std::uint64_t reserve, const StreamOptions& options)
@@ -991,6 +993,10 @@ class ResultStream::Impl {
         writer_ = std::make_unique<Writer>();
         Handle fcpl = checked(H5Pcreate(H5P_FILE_CREATE), H5Pclose, "create file creation property list");
         check(H5Pset_obj_track_times(fcpl.get(), false), "disable root group timestamps");
+        // Chunk index B-tree nodes of 2·kChunkBTreeK entries: the default 32 allocates ~2.5 KB
+        // per dataset even for one chunk (+5 % on a 150 s run); a long stage's ~100 chunks per
+        // series still take two levels.
+        check(H5Pset_istore_k(fcpl.get(), kChunkBTreeK), "set chunk index node size");
         Handle fapl = checked(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "create file access property list");
         check(H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG), "set file close degree");
         check(H5Pset_fapl_sec2(fapl.get()), "set file driver");
@@ -1243,13 +1249,16 @@ class ResultStream::Impl {
     st.kernel_created = true;
   }
 
-  /// Frees the reserved blocks beyond the file's end (the reservation kept the size).
+  /// Frees the reserved blocks beyond the file's end (the reservation kept the size): a
+  /// truncation to the file's own size does (ext4, XFS, tmpfs; a hole punched beyond the end is a
+  /// no-op on ext4). Through a grown size first, for file systems that skip a same-size truncate.
   void release_reservation() {
     if (fd_ < 0) return;
     struct stat st {};
-    if (reserved_ > 0 && ::fstat(fd_, &st) == 0 && static_cast<std::uint64_t>(st.st_size) < reserved_)
-      (void)::fallocate(fd_, FALLOC_FL_PUNCH_HOLE | FALLOC_FL_KEEP_SIZE, st.st_size,
-                        static_cast<off_t>(reserved_ - static_cast<std::uint64_t>(st.st_size)));
+    if (reserved_ > 0 && ::fstat(fd_, &st) == 0) {
+      (void)!::ftruncate(fd_, st.st_size + 1);  // may fail at RLIMIT_FSIZE: the next one still frees
+      (void)!::ftruncate(fd_, st.st_size);
+    }
     ::close(fd_);
     fd_ = -1;
   }
