@@ -33,9 +33,13 @@ namespace scl::io {
 /// closed_loop_radius}` (one entry per update), `initial_H`, `final_H`, `final_K`, `optimum/{K,H}`
 /// (0x0 when the DARE failed), `supervisor/K` (0 x (n+p) without a supervisor),
 /// `metrics/tracking_rmse`, and zero-extent placeholders `sysid/{t,estimate,bound}`,
-/// `safety/{sss_lower,sss_upper}`. Matrices are stored row-major as written on paper. Datasets are
-/// contiguous and uncompressed; object timestamps are off, so the same record gives a
-/// byte-identical file.
+/// `safety/{sss_lower,sss_upper}`. Matrices are stored row-major as written on paper. Datasets
+/// written by write_hdf5 are contiguous and uncompressed; a ResultStream (scl run and sweep) writes
+/// the growing series (`t` … `cost`, `safety/{mode,sss_*,backup_*,candidates_tried}`,
+/// `sysid/{t,estimate,bound,coverage}`, `kernel/*` but at the summary level) as chunked datasets,
+/// one chunk per block of rows (experiment::stream_block_rows: ≤ 16384 rows, ≤ 256 updates), the
+/// integer ones with shuffle + deflate (StreamOptions), with the same values and `data_sha256`.
+/// Object timestamps are off, so the same record gives a byte-identical file.
 ///
 /// Record levels (StageRecord::record): at `decimated` the per-step datasets have
 /// record.rows(steps) rows (row j is step j · every); at `summary` the per-step datasets

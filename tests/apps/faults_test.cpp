@@ -126,6 +126,8 @@ TEST_CASE("SIGINT, SIGTERM and SIGHUP leave a valid file marked incomplete", "[a
     CHECK(h5attr(out, "f.attrs['complete'] == 0") == 0);
     CHECK(h5attr(out, "f['stages/%d' % (f.attrs['stage_count'] - 1)].attrs['steps'] < 300000") == 0);
     CHECK(h5attr(out, "f['stages/0/x'].shape[0] == f['stages/0'].attrs['steps']") == 0);
+    // Streamed (issue 25): chunked series, written as the run went.
+    CHECK(h5attr(out, "f['stages/0/x'].chunks is not None and f['stages/0/safety/mode'].compression == 'gzip'") == 0);
     int files = 0;
     for (const auto& e : fs::directory_iterator(dir)) files += e.path().extension() == ".h5";
     CHECK(files == 1);
@@ -150,6 +152,40 @@ TEST_CASE("SIGINT at every record level leaves a valid file marked incomplete", 
     CHECK(h5attr(out, "[s := f['stages/%d' % (f.attrs['stage_count'] - 1)]] and s.attrs['steps'] < 300000 and " +
                           shape) == 0);
   }
+}
+
+TEST_CASE("kill -9 mid-run leaves only a temporary, never taken for a result", "[apps][faults]") {
+  // scl run streams into "<out>.tmp.<pid>" and renames at the end: killed, nothing is at `out`.
+  const auto dir = temp_dir("kill9");
+  const auto out = dir / "r.h5";
+  auto args = kLongRun;
+  args.push_back("--out");
+  args.push_back(out.string());
+  CHECK(run_and_signal(args, SIGKILL, std::chrono::milliseconds(700), dir / "log") == 128 + SIGKILL);
+  CHECK_FALSE(fs::exists(out));
+  CHECK(has_temporary(dir));
+  // A full-level sweep killed in its first run (~1 s each): no result file and no summary.csv, so
+  // merge has nothing to take; --resume removes the dead writer's temporary and runs both.
+  const auto sweep = dir / "sweep";
+  const std::vector<std::string> sweep_args = {"sweep", kSource + "/configs/msd/one_mass.yaml", "--set",
+                                               "stages[0].duration=5000", "--record", "full", "--runs", "2",
+                                               "--jobs", "1", "--out", sweep.string()};
+  CHECK(run_and_signal(sweep_args, SIGKILL, std::chrono::milliseconds(400), dir / "sweep-log") == 128 + SIGKILL);
+  INFO(read(dir / "sweep-log"));
+  CHECK(has_temporary(sweep));
+  for (const auto& name : entries(sweep))  // no "*.h5": the temporary is "*.h5.tmp.<pid>"
+    CHECK_FALSE((name.size() >= 3 && name.compare(name.size() - 3, 3, ".h5") == 0));
+  CHECK(spawn({"merge", sweep.string(), "--out", (dir / "merged").string()}, dir / "merge-log") != 0);
+  CHECK_FALSE(fs::exists(dir / "merged" / "summary.csv"));
+  auto resume = sweep_args;
+  resume.push_back("--resume");
+  CHECK(spawn(resume, dir / "resume-log") == 0);
+  const std::string log = read(dir / "resume-log");
+  INFO(log);
+  CHECK(log.find("removed 1 temporary file(s)") != std::string::npos);
+  CHECK_FALSE(has_temporary(sweep));
+  CHECK(summary_seeds(sweep / "summary.csv") == std::set<std::string>{"1", "2"});
+  CHECK(spawn({"merge", sweep.string(), "--out", (dir / "merged").string()}, dir / "merge-log") == 0);
 }
 
 TEST_CASE("an output directory that vanishes during the run is an error, not a crash", "[apps][faults]") {

@@ -209,10 +209,12 @@ TEST_CASE("a run over the memory limit is refused before any work, with the figu
           "[apps][reliability]") {
   const auto dir = temp_dir("refuse");
   const auto out = dir / "r.h5";
-  // 1e8 steps: the most the step limit allows, ~15 GB of records.
+  // Streamed runs (issue 25) need memory for one block of the series, whatever their length:
+  // what is refused is a large working set, here epochs of 1.5e7 samples (the learner's regressor
+  // and its QR, ~3.8 GiB).
+  const std::string big_epochs = " --set stages[0].agent.sample_factor=1000000";
   const auto start = std::chrono::steady_clock::now();
-  const auto big =
-      run("run " + kOneMass + " --set stages[0].duration=1000000 --out " + out.string());
+  const auto big = run("run " + kOneMass + big_epochs + " --out " + out.string());
   const std::chrono::duration<double> took = std::chrono::steady_clock::now() - start;
   INFO(big.output);
   CHECK(big.code == 2);
@@ -221,11 +223,15 @@ TEST_CASE("a run over the memory limit is refused before any work, with the figu
   CHECK(big.output.find("more than the memory limit of 2.00 GiB") != std::string::npos);
   CHECK(took.count() < 5.0);
   CHECK_FALSE(fs::exists(out));
-  // The same under a raised limit estimates above 10 GiB: validate says so.
-  const auto v = run("validate " + kOneMass + " --set stages[0].duration=1000000");
+  const auto v = run("validate " + kOneMass + big_epochs);
   CHECK(v.output.find("over the limit, scl run and sweep refuse it") != std::string::npos);
+  // A 1e8-step full-level stage (~10 GB of series) is within the memory limit, streamed; its
+  // disk estimate says what the file needs.
+  CHECK(validate_estimate(kOneMass + " --set stages[0].duration=1000000") < (256LL << 20));
+  const auto long_run = run("validate " + kOneMass + " --set stages[0].duration=1000000");
+  CHECK(long_run.output.find("# disk estimate: 10445714714 bytes (9.73 GiB)") != std::string::npos);
   // The message names the stage that costs most.
-  const auto second = run("run " + kSource + "/configs/msd/curriculum.yaml --set stages[1].duration=500000 --out " +
+  const auto second = run("run " + kSource + "/configs/msd/curriculum.yaml --set stages[1].agent.sample_factor=1000000 --out " +
                           out.string());
   CHECK(second.code == 2);
   CHECK(second.output.find("largest: stages[1]") != std::string::npos);
@@ -239,9 +245,10 @@ TEST_CASE("a run over the memory limit is refused before any work, with the figu
       2);
   CHECK_FALSE(fs::exists(out));
   CHECK_FALSE(fs::exists(dir / "s" / "summary.csv"));
-  // ulimit -v caps the limit too (not under AddressSanitizer, see above).
+  // ulimit -v caps the limit too (not under AddressSanitizer, see above): epochs of 6e6 samples
+  // (an estimated 1.58 GiB) under 1 GiB.
   if (kAddressSanitizer) return;
-  const auto m = measure({"run", kOneMass, "--set", "stages[0].duration=200000", "--max-memory",
+  const auto m = measure({"run", kOneMass, "--set", "stages[0].agent.sample_factor=400000", "--max-memory",
                           "100G", "--out", out.string()},
                          dir / "log", [] {
                            const rlimit limit{rlim_t{1} << 30, rlim_t{1} << 30};
@@ -281,7 +288,8 @@ TEST_CASE("sweep --resume reruns exactly the runs whose provenance or data diffe
   REQUIRE(run(base + " --resume -q").code == 0);
   const fs::path victim = dir / "out" / "one_mass-seed2.h5";
   REQUIRE(shell("/usr/bin/python3 -c \"import h5py; f=h5py.File('" + victim.string() +
-                "','r'); print(f['stages/0/x'].id.get_offset())\" > " +
+                "','r'); d=f['stages/0/x']; print(d.id.get_offset() if d.chunks is None else "
+                "d.id.get_chunk_info(0).byte_offset)\" > " +  // streamed: chunked, uncompressed
                 (dir / "offset").string()) == 0);
   const long offset = std::stol(read_file(dir / "offset")) + 17;
   {

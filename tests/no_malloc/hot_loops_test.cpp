@@ -559,3 +559,71 @@ TEST_CASE("stage runner: the step loop with recording, for every config", "[no_m
     CHECK(updates > 0);
   }
 }
+
+namespace {
+
+/// A RecordSink that only counts: what the Recorder hands over when a block is full must not
+/// allocate on the Recorder's side (io::ResultStream's HDF5 calls allocate inside libhdf5; its
+/// own buffers are sized at the stage's start).
+class CountingSink final : public scl::experiment::RecordSink {
+ public:
+  void begin_stage(int, const scl::experiment::StageRecord&, const scl::experiment::StreamExpectation&) override {}
+  void steps(const scl::experiment::StageRecord& b, std::int64_t count) override {
+    step_rows += count;
+    ++step_blocks;
+    last_t = b.t(count - 1);
+  }
+  void identifications(const scl::experiment::StageRecord&, std::int64_t count) override {
+    sysid_rows += count;
+    ++sysid_blocks;
+  }
+  void updates(const scl::experiment::StageRecord&, std::size_t count) override {
+    update_rows += static_cast<std::int64_t>(count);
+    ++update_blocks;
+  }
+  void end_stage(int, const scl::experiment::StageRecord&) override {}
+  std::int64_t step_rows{0}, sysid_rows{0}, update_rows{0};
+  int step_blocks{0}, sysid_blocks{0}, update_blocks{0};
+  double last_t{0.0};
+};
+
+}  // namespace
+
+TEST_CASE("stage runner streaming to a sink: blocks handed over without allocating",
+          "[no_malloc][experiment]") {
+  spdlog::default_logger_raw()->set_level(spdlog::level::warn);
+  scl::experiment::RecordSpec decimated;
+  decimated.level = scl::experiment::RecordLevel::kDecimated;
+  decimated.every = 3;
+  for (const scl::experiment::RecordSpec& level : {scl::experiment::RecordSpec{}, decimated}) {
+    // 40 000 steps, an identification row a step, ~530 kernel updates: several blocks of each.
+    scl::experiment::RunSpec spec = scl::config::load_file(
+        std::string(SCL_SOURCE_DIR) + "/configs/msd/one_mass.yaml",
+        {"stages[0].duration=400", "stages[0].sysid.enabled=true", "stages[0].sysid.record_every=1"});
+    spec.stages[0].record = level;
+    CountingSink sink;
+    scl_test::Window window;
+    scl::experiment::RunOptions opts;
+    opts.sink = &sink;
+    opts.progress_every = 1;
+    opts.progress = [&](int, std::int64_t done, std::int64_t total) {
+      if (done == 1) window.open();
+      if (done == total) window.close();
+    };
+    opts.model_solve = [&](bool begin) {
+      if (begin && window.is_open()) window.close();
+    };
+    const scl::experiment::RunRecord record = scl::experiment::run(spec, "test", opts);
+    INFO(scl::experiment::to_string(level.level));
+    CHECK(window.eigen == 0);
+    CHECK(window.news == 0);
+    REQUIRE(record.stages.size() == 1);
+    CHECK(record.stages[0].streamed);
+    CHECK(sink.step_rows == level.rows(40000));
+    const bool full = level.level == scl::experiment::RecordLevel::kFull;  // decimated: one block
+    CHECK(sink.step_blocks >= (full ? 3 : 1));
+    CHECK(sink.sysid_blocks >= (full ? 3 : 1));
+    CHECK(sink.update_blocks >= 2);
+    CHECK(sink.last_t > 399.0);
+  }
+}
