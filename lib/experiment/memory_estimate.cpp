@@ -59,6 +59,9 @@ StageMemory estimate_stage_memory(const StageSpec& stage, Storage storage) {
   // in a streamed file an index entry per chunk of each of the 15 per-step datasets.
   double disk = rows_kept * per_step +
                 15.0 * std::ceil(rows_kept / static_cast<double>(kStreamBlockRows)) * kDiskBytesPerChunk;
+  // A streamed series' own B-tree node and the larger object header of a chunked dataset, for
+  // each of the 27 streamed datasets (per-step, sysid, kernel), at the levels that stream.
+  if (stage.record.level != RecordLevel::kSummary) disk += 27.0 * kDiskBytesPerStreamedDataset;
 
   // Kernel updates: one per epoch that can end in the stage, each with an H and a K block.
   const bool all_data = stage.learner.estimator == agent::Estimator::kAllData;

@@ -56,6 +56,9 @@ inline constexpr std::uint64_t kDiskBytesPerStage = std::uint64_t{32} << 10;
 inline constexpr std::uint64_t kDiskBytesPerFile = std::uint64_t{16} << 10;
 /// A streamed (chunked) series' index per chunk: its B-tree entry and node share, with room.
 inline constexpr std::uint64_t kDiskBytesPerChunk = 256;
+/// A streamed series' fixed share: its chunk B-tree's first node and the chunked layout and
+/// filter messages (measured: the quadrotor configs' files were 0.3 % above the estimate without).
+inline constexpr std::uint64_t kDiskBytesPerStreamedDataset = 1024;
 
 /// An upper estimate of the bytes of `spec`'s result file at its stages' record levels: every
 /// StageMemory::disk, the resolved config (twice: the attribute and its digest context) and

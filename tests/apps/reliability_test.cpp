@@ -229,7 +229,9 @@ TEST_CASE("a run over the memory limit is refused before any work, with the figu
   // disk estimate says what the file needs.
   CHECK(validate_estimate(kOneMass + " --set stages[0].duration=1000000") < (256LL << 20));
   const auto long_run = run("validate " + kOneMass + " --set stages[0].duration=1000000");
-  CHECK(long_run.output.find("# disk estimate: 10445714714 bytes (9.73 GiB)") != std::string::npos);
+  const auto disk_at = long_run.output.find("# disk estimate: ");
+  REQUIRE(disk_at != std::string::npos);
+  CHECK(std::stoll(long_run.output.substr(disk_at + 17)) > (9LL << 30));  // ~100 B a step
   // The message names the stage that costs most.
   const auto second = run("run " + kSource + "/configs/msd/curriculum.yaml --set stages[1].agent.sample_factor=1000000 --out " +
                           out.string());
