@@ -532,6 +532,89 @@ TEST_CASE("read_summary rejects a corrupt global heap before libhdf5 loops on it
   }
 }
 
+/// Rows [first, first + n) of `m` (all of them without columns).
+RowMatrix rows_of(const RowMatrix& m, Eigen::Index first, Eigen::Index n) {
+  return m.cols() == 0 ? RowMatrix(n, 0) : RowMatrix(m.middleRows(first, n));
+}
+template <class T>
+std::vector<T> rows_of(const std::vector<T>& v, std::size_t first, std::size_t n, T absent) {
+  if (v.size() < first + n) return std::vector<T>(n, absent);  // as write_hdf5: a constant
+  return std::vector<T>(v.begin() + first, v.begin() + first + n);
+}
+
+/// Streams `run` through a ResultStream in blocks of `block` rows and updates, as the Recorder
+/// does, the stream told to expect `extra` more rows of each series than it gets.
+void stream_record(const RunRecord& run, const std::string& path, Eigen::Index block, std::int64_t extra) {
+  ResultStream stream(path, std::uint64_t{16} << 20);
+  for (std::size_t i = 0; i < run.stages.size(); ++i) {
+    const StageRecord& s = run.stages[i];
+    const Eigen::Index rows = s.record.rows(s.steps);
+    const experiment::StreamExpectation expect{rows + extra, s.sysid_rows + extra,
+                                               static_cast<std::int64_t>(s.updates.size()) + extra};
+    stream.begin_stage(static_cast<int>(i), s, expect);
+    for (Eigen::Index first = 0; first < rows; first += block) {
+      const Eigen::Index n = std::min(block, rows - first);
+      const auto f = static_cast<std::size_t>(first), c = static_cast<std::size_t>(n);
+      StageRecord b;
+      b.t = s.t.segment(first, n);
+      b.episode = s.episode.segment(first, n);
+      b.cost = s.cost.segment(first, n);
+      b.x = rows_of(s.x, first, n);
+      b.x_meas = rows_of(s.x_meas, first, n);
+      b.r = rows_of(s.r, first, n);
+      b.u = rows_of(s.u, first, n);
+      b.u_agent = rows_of(s.u_agent, first, n);
+      b.sss_lower = rows_of(s.sss_lower, first, n);
+      b.sss_upper = rows_of(s.sss_upper, first, n);
+      b.safety_mode = rows_of(s.safety_mode, f, c, std::int8_t{-1});
+      const bool steps_ok = s.backup_steps_left.size() >= static_cast<std::size_t>(rows);
+      b.backup_steps_left = rows_of(steps_ok ? s.backup_steps_left : std::vector<std::int32_t>{}, f, c, 0);
+      b.candidates_tried = rows_of(steps_ok ? s.candidates_tried : std::vector<std::int32_t>{}, f, c, 0);
+      b.backup_index = rows_of(steps_ok ? s.backup_index : std::vector<std::int32_t>{}, f, c, 0);
+      b.backup_source = rows_of(s.backup_source, f, c, std::int8_t{0});
+      stream.steps(b, n);
+    }
+    for (std::int64_t first = 0; first < s.sysid_rows; first += block) {
+      const std::int64_t n = std::min<std::int64_t>(block, s.sysid_rows - first);
+      StageRecord b;
+      b.sysid_t.assign(s.sysid_t.begin() + first, s.sysid_t.begin() + first + n);
+      b.sysid_coverage.assign(s.sysid_coverage.begin() + first, s.sysid_coverage.begin() + first + n);
+      b.sysid_estimate = rows_of(s.sysid_estimate, first, n);
+      b.sysid_bound = rows_of(s.sysid_bound, first, n);
+      stream.identifications(b, n);
+    }
+    for (std::size_t first = 0; first < s.updates.size(); first += static_cast<std::size_t>(block)) {
+      const std::size_t n = std::min(static_cast<std::size_t>(block), s.updates.size() - first);
+      StageRecord b;
+      b.updates.assign(s.updates.begin() + first, s.updates.begin() + first + n);
+      stream.updates(b, n);
+    }
+    stream.end_stage(static_cast<int>(i), s);
+  }
+  stream.commit(run);
+}
+
+TEST_CASE("a ResultStream writes write_hdf5's values and data_sha256, in any blocks", "[io][stream]") {
+  const TempDir dir("stream");
+  const RunRecord run = make_record();
+  write_hdf5(run, dir.file("memory.h5"));
+  const RunSummary memory = read_summary(dir.file("memory.h5"));
+  // Blocks of 1 and 2 rows (chunk-aligned or not), all at once; the expected extents met, or not
+  // (the digest then re-read from the file).
+  for (const Eigen::Index block : {1, 2, 100})
+    for (const std::int64_t extra : {0, 3}) {
+      INFO("block " << block << ", extra " << extra);
+      const std::string out = dir.file("s" + std::to_string(block) + "-" + std::to_string(extra) + ".h5");
+      stream_record(run, out, block, extra);
+      const RunSummary streamed = read_summary(out);
+      CHECK(streamed.data_sha256 == memory.data_sha256);
+      CHECK(streamed.config_sha256 == memory.config_sha256);
+      CHECK(streamed.stages.size() == memory.stages.size());
+      CHECK(verify_result(out).empty());
+    }
+  CHECK(temporaries(dir.path).empty());
+}
+
 TEST_CASE("write_hdf5 is deterministic", "[io]") {
   const TempDir dir("determinism");
   const RunRecord run = make_record();
