@@ -318,6 +318,22 @@ TEST_CASE("sweep --resume reruns exactly the runs whose provenance or data diffe
   CHECK(run("merge " + out + " --out " + (dir / "merged").string()).code == 0);
 }
 
+TEST_CASE("a full-level sweep streams two files at a time that equal scl run's", "[apps][reliability]") {
+  // Two worker threads stream to two files through one libhdf5 (lib/io's lock per block).
+  const auto dir = temp_dir("parallel_streams");
+  const std::string sets = " --set stages[0].duration=200 --set stages[0].sysid.enabled=true";
+  REQUIRE(run("sweep " + kOneMass + sets + " --record full --runs 4 --jobs 2 -q --out " + (dir / "s").string())
+              .code == 0);
+  for (int seed = 1; seed <= 4; ++seed) {
+    const fs::path single = dir / ("r" + std::to_string(seed) + ".h5");
+    REQUIRE(run("run " + kOneMass + sets + " -q --seed " + std::to_string(seed) + " --out " + single.string())
+                .code == 0);
+    const fs::path swept = dir / "s" / ("one_mass-seed" + std::to_string(seed) + ".h5");
+    INFO(swept.string());
+    CHECK(shell("/usr/bin/python3 " + kSource + "/scripts/h5compare " + single.string() + " " + swept.string()) == 0);
+  }
+}
+
 TEST_CASE("sweep --resume removes temporaries of dead writers only", "[apps][reliability]") {
   const auto dir = temp_dir("stale");
   const fs::path out = dir / "out";
