@@ -63,9 +63,9 @@ void check_output_file(const std::string& out, const std::string& config_file);
 io::StreamOptions stream_options(const std::string& option);
 inline constexpr const char* kCompressHelp =
     "compression of the streamed series (shuffle + deflate 1): integers (default: the nearly "
-    "constant episode, safety and status series, 10-100x smaller for ~1 % wall), all (the "
-    "floating-point series too: 1.1-1.3x smaller files on noisy runs, more on noise-free ones, "
-    "for 20-50 % more wall; docs/campaigns.md) or none";
+    "constant episode, safety and status series, 8-15 % smaller files at no measurable cost), all "
+    "(the floating-point series too: 1.2-1.4x smaller again on noisy runs, 3x on noise-free ones, "
+    "for 6-100 % more CPU; docs/campaigns.md) or none";
 
 /// results/<config name>/<UTC time>-seed<N>.h5
 std::string default_output_path(const experiment::RunSpec& spec);

@@ -58,8 +58,8 @@ void write_hdf5(const experiment::RunRecord& run, const std::string& path);
 /// How a ResultStream stores its streamed series.
 struct StreamOptions {
   /// shuffle + deflate on the floating-point series (t, x, x_meas, r, u, u_agent, cost, the SSS,
-  /// sysid, kernel): off by default, since the noisy doubles gain 1.2-1.5x for 20-30 % more wall
-  /// time (docs/campaigns.md, "Streamed full-level runs").
+  /// sysid, kernel): off by default, since the noisy doubles gain 1.2-1.4x (3x noise-free) for
+  /// 6-100 % more CPU (docs/campaigns.md, "Streamed writes").
   bool compress_floats{false};
   /// shuffle + deflate on the integer series (episode, safety/*, kernel/status and rank): on,
   /// since they are nearly constant (10-100x smaller) and cheap to compress.
