@@ -377,6 +377,33 @@ TEST_CASE("a full disk (a full tmpfs) is an error, not a crash", "[apps][faults]
     CHECK(fs::exists(out / "summary.csv"));
   }
 
+  SECTION("another process filling the disk mid-run: the streamed run's space was reserved") {
+    // ~17 MB streamed (20 MiB estimated and reserved) on a 24 MiB tmpfs, which someone else
+    // fills while the temporary grows: the run still ends complete.
+    const auto big = dir / "big";
+    fs::create_directories(big);
+    REQUIRE(mount("tmpfs", big.c_str(), "tmpfs", MS_NOSUID | MS_NODEV, "size=24m,mode=0755") == 0);
+    struct Unmount2 {
+      fs::path path;
+      ~Unmount2() { umount2(path.c_str(), MNT_DETACH); }
+    } unmount_big{big};
+    const auto out = big / "r.h5";
+    const pid_t pid = start_scl({"run", kOneMassConfig, "-q", "--set", "stages[0].duration=2000", "--out",
+                                 out.string()},
+                                dir / "log", "w");
+    const auto tmp = big / ("r.h5.tmp." + std::to_string(pid));
+    std::error_code ec;
+    for (int i = 0; i < 5000 && !(fs::exists(tmp, ec) && fs::file_size(tmp, ec) > (1u << 20)); ++i)
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    const bool mid_run = fs::exists(tmp, ec);
+    { std::ofstream(big / "fill") << std::string(24u << 20, '.'); }  // fills what is left
+    const int code = wait_exit_code(pid);
+    INFO(read(dir / "log") << (mid_run ? "" : " (the fill came after the run)"));
+    CHECK(code == 0);
+    CHECK(h5attr(out, "f.attrs['complete'] == 1 and f['stages/0/x'].shape[0] == 200000") == 0);
+    CHECK_FALSE(has_temporary(big));
+  }
+
   SECTION("stderr on the full disk too: still a non-zero exit") {
     std::ofstream(disk / "fill") << std::string(256 * 1024, '.');  // fills what is left
     auto args = kSmallSweep;
