@@ -7,6 +7,7 @@
 #include "common.hpp"
 #include "common/error.hpp"
 #include "embedded_configs.hpp"
+#include "experiment/memory_estimate.hpp"
 #include "experiment/run.hpp"
 #include "io/hdf5_writer.hpp"
 #include "scl/version.hpp"
@@ -22,6 +23,7 @@ struct RunArgs {
   std::vector<std::string> sets;
   std::string max_memory;
   std::string record;  ///< --record: "" (the config's, else full), full, summary, decimated:N
+  std::string compress;  ///< --compress: "" (integers), integers, all, none
 };
 
 int run_command(const RunArgs& args, const Globals& globals) {
@@ -29,14 +31,19 @@ int run_command(const RunArgs& args, const Globals& globals) {
   const experiment::RunSpec spec =
       load_spec(args.config, args.sets, args.seed, record_options(args.record, experiment::RecordSpec{}));
   check_memory(spec, memory_limit(args.max_memory));  // refuse before any work
+  const io::StreamOptions stream_opts = stream_options(args.compress);
   const std::string out = args.out.empty() ? default_output_path(spec) : args.out;
   check_output_file(out, spec.source);
   io::ensure_writable(out);  // fail before the run, not after it
   check_disk(spec, out, 1);
 
   install_signal_handlers();
+  // The series go to "<out>.tmp.<pid>" as the run goes, in space reserved now (the disk
+  // estimate, checked above); the file is renamed to `out` only when complete or interrupted.
+  io::ResultStream stream(out, experiment::estimate_run_disk(spec), stream_opts);
   Progress progress(!globals.quiet);
   experiment::RunOptions opts;
+  opts.sink = &stream;
   opts.log = spdlog::default_logger_raw();
   opts.stop = &stop_flag();
   opts.progress = [&](int stage, std::int64_t done, std::int64_t total) {
@@ -47,7 +54,7 @@ int run_command(const RunArgs& args, const Globals& globals) {
     if (!globals.quiet) eprint("{}\n", stage_summary(i, rec, &spec.stages[static_cast<std::size_t>(i)]));
   };
   const experiment::RunRecord record = experiment::run(spec, kVersion, opts);
-  io::write_hdf5(record, out);
+  stream.commit(record);
   if (!record.complete) {
     eprint("scl: interrupted; partial result (marked incomplete) written to {}\n", out);
     return kInterrupted;
@@ -71,6 +78,7 @@ void add_run_command(CLI::App& app, Globals& globals) {
                   "step), summary (metrics, final kernel, gain and model, update history; no per-step "
                   "series) or decimated:N (the per-step series every N-th step); default: the config's "
                   "record:, else full");
+  cmd->add_option("--compress", args->compress, kCompressHelp);
   cmd->add_option("--max-memory", args->max_memory,
                   "refuse the run if its memory estimate exceeds this (e.g. 4G; default 2G, capped by ulimit -v/-d)");
   std::string footer =

@@ -44,6 +44,7 @@ struct SweepArgs {
   std::vector<std::string> sets;
   std::string shard;  ///< "i/n": this process runs share i (0-based) of n
   std::string record;  ///< --record: "" (the config's, else summary), full, summary, decimated:N
+  std::string compress;  ///< --compress: "" (integers), integers, all, none
   bool resume{false};
   std::string emit_slurm;  ///< write a submission script instead of running
   int slurm_shards{4};
@@ -85,6 +86,7 @@ int emit_slurm(const SweepArgs& a, const std::string& self) {
   std::string sets;
   for (const auto& s : a.sets) sets += " --set " + shell_quote(s);
   if (!a.record.empty()) sets += " --record " + shell_quote(a.record);
+  if (!a.compress.empty()) sets += " --compress " + shell_quote(a.compress);
   const std::string part = a.slurm_partition.empty() ? "" : "#SBATCH --partition=" + a.slurm_partition + "\n";
   std::string shards;
   for (int i = 0; i < a.slurm_shards; ++i) shards += " " + shell_quote(out + "/shard-" + std::to_string(i));
@@ -184,6 +186,7 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
   sweep_default.level = experiment::RecordLevel::kSummary;
   const experiment::RunSpec base =
       load_spec(args.config, args.sets, std::nullopt, record_options(args.record, sweep_default));
+  const io::StreamOptions stream_opts = stream_options(args.compress);
   if (!args.emit_slurm.empty())
     return emit_slurm(args, std::filesystem::canonical("/proc/self/exe").string());
   const std::filesystem::path dir(args.out);
@@ -194,7 +197,8 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
   // whose parallel runs cannot fit runs fewer at a time.
   const std::uint64_t limit = memory_limit(args.max_memory);
   check_memory(base, limit);
-  const std::uint64_t per_run = std::max<std::uint64_t>(1, experiment::estimate_run_memory_without_baseline(base)) +
+  const std::uint64_t per_run = std::max<std::uint64_t>(1, experiment::estimate_run_memory_without_baseline(
+                                                                  base, experiment::Storage::kStreamed)) +
                                  (address_space_limited() ? kThreadAddressSpace : 0);
   const std::uint64_t fit = (limit - std::min(limit, experiment::kBaselineBytes)) / per_run;
   if (fit < static_cast<std::uint64_t>(jobs)) {
@@ -278,11 +282,14 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
         if (!globals.quiet) eprint("scl sweep: {}: rerun: {}\n", file.string(), why);
       }
       try {
+        // Streamed to "<file>.tmp.<pid>" (the disk estimate reserved), renamed when complete.
+        io::ResultStream stream(file.string(), experiment::estimate_run_disk(spec), stream_opts);
         experiment::RunOptions opts;
         opts.stop = &stop_flag();
+        opts.sink = &stream;
         const auto record = experiment::run(spec, kVersion, opts);
-        if (!record.complete) return;  // interrupted: no file for this run
-        io::write_hdf5(record, file.string());
+        if (!record.complete) return;  // interrupted: no file for this run (the stream removes it)
+        stream.commit(record);
         for (std::size_t s = 0; s < record.stages.size(); ++s)
           row.stages.push_back(
               summary_row(row.seed, static_cast<int>(s), record.stages[s], base.name));
@@ -360,6 +367,7 @@ void add_sweep_command(CLI::App& app, Globals& globals) {
                   "decimated:N (the per-step series every N-th step). Default: the config's record:, "
                   "else summary, because a sweep is read for its rates and metrics (summary.csv, scl "
                   "stats), which every level keeps exactly; rerun a seed with scl run for its series");
+  cmd->add_option("--compress", args->compress, kCompressHelp);
   cmd->add_option("--shard", args->shard, "run only share i of n (0-based), e.g. 2/4: a contiguous block of the seeds");
   cmd->add_flag("--resume", args->resume, "skip runs whose result file is complete (their metrics are read back)");
   cmd->add_option("--emit-slurm", args->emit_slurm, "write a Slurm submission script (job array + dependent merge) instead of running");

@@ -42,7 +42,8 @@ std::uint64_t memory_limit(const std::string& option);
 inline constexpr std::uint64_t kThreadAddressSpace = std::uint64_t{72} << 20;
 bool address_space_limited();
 
-/// Refuses (InputError: the estimate and the limit) a run whose memory estimate exceeds `limit`.
+/// Refuses (InputError: the estimate and the limit) a run whose memory estimate exceeds `limit`:
+/// experiment::estimate_run_memory of a streamed run (io::ResultStream), as run and sweep write.
 void check_memory(const experiment::RunSpec& spec, std::uint64_t limit);
 
 /// Refuses (InputError "<out>: ... needs an estimated X of disk ..., more than the Y free on
@@ -55,6 +56,16 @@ void check_disk(const experiment::RunSpec& spec, const std::string& out, std::ui
 /// result: an existing directory, a symbolic link, a device node, FIFO or socket, or the config
 /// file `config_file` itself. A missing path or an existing regular file is fine.
 void check_output_file(const std::string& out, const std::string& config_file);
+
+/// The streamed series' compression from --compress: "integers" (default: shuffle + deflate on
+/// the integer series only), "all" (the floating-point series too) or "none".
+/// @throws InputError for another value.
+io::StreamOptions stream_options(const std::string& option);
+inline constexpr const char* kCompressHelp =
+    "compression of the streamed series (shuffle + deflate 1): integers (default: the nearly "
+    "constant episode, safety and status series, 8-15 % smaller files at no measurable cost), all "
+    "(the floating-point series too: 1.2-1.4x smaller again on noisy runs, 3x on noise-free ones, "
+    "for 6-100 % more CPU; docs/campaigns.md) or none";
 
 /// results/<config name>/<UTC time>-seed<N>.h5
 std::string default_output_path(const experiment::RunSpec& spec);
