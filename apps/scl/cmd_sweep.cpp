@@ -7,6 +7,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 
 #include <atomic>
@@ -51,6 +52,8 @@ struct SweepArgs {
   std::string slurm_time{"01:00:00"};
   int slurm_cpus{2};
   std::string slurm_mem{"4G"};
+  std::string slurm_merge_time;  ///< "": from the run count (merge_time_limit)
+  std::string slurm_merge_mem;   ///< "": from the run count (merge_memory)
   std::string slurm_partition;
 };
 
@@ -58,6 +61,26 @@ std::string shell_quote(const std::string& s) {
   std::string out = "'";
   for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
   return out + "'";
+}
+
+/// The merge job's time limit for `runs` runs, as Slurm's [D-]HH:MM:SS: measured on a 2-core
+/// machine (docs/campaigns.md), `scl merge` verifies a run file in 1.6 ms of CPU and joins 10⁵
+/// summary rows in 3 s; a cluster file system's open and read of a small file can take ten
+/// times as long, so 20 ms a run, and at least 10 minutes.
+std::string merge_time_limit(long long runs) {
+  const long long seconds = std::max(600LL, runs / 50);  // 20 ms a run
+  const long long d = seconds / 86400, h = seconds % 86400 / 3600, m = seconds % 3600 / 60,
+                  sec = seconds % 60;
+  return d > 0 ? fmt::format("{}-{:02}:{:02}:{:02}", d, h, m, sec)
+               : fmt::format("{:02}:{:02}:{:02}", h, m, sec);
+}
+
+/// The merge job's memory for `runs` runs: measured, 378 MB for the summaries of 10⁵ runs
+/// (3.8 KB a run, the rows of every stage held until summary.csv is written); twice that and
+/// 512 MiB, in Slurm's M (MiB).
+std::string merge_memory(long long runs) {
+  const long long mib = 512 + (runs * 8 + 1023) / 1024;  // 8 KiB a run
+  return fmt::format("{}M", mib);
 }
 
 /// A bash script that submits a job array (one task per shard) and a merge job that runs after
@@ -111,8 +134,8 @@ merge=$(sbatch --parsable --dependency=afterok:${{array%%;*}} --kill-on-invalid-
 #!/usr/bin/env bash
 #SBATCH --job-name=scl-merge
 #SBATCH --cpus-per-task=1
-#SBATCH --mem={mem}
-#SBATCH --time=00:10:00
+#SBATCH --mem={merge_mem}
+#SBATCH --time={merge_time}
 {part}#SBATCH --output="{logs}/merge.log"
 exec {scl} merge{shards} --out {qout}
 SBATCH
@@ -124,7 +147,9 @@ printf 'submitted array job %s and merge job %s (afterok); results in %s\n' "${{
       fmt::arg("last", a.slurm_shards - 1), fmt::arg("cpus", a.slurm_cpus), fmt::arg("mem", a.slurm_mem),
       fmt::arg("time", a.slurm_time), fmt::arg("part", part), fmt::arg("scl", shell_quote(self)),
       fmt::arg("qconfig", shell_quote(config)), fmt::arg("first", a.first_seed), fmt::arg("sets", sets),
-      fmt::arg("shards", shards));
+      fmt::arg("shards", shards),
+      fmt::arg("merge_mem", a.slurm_merge_mem.empty() ? merge_memory(a.runs) : a.slurm_merge_mem),
+      fmt::arg("merge_time", a.slurm_merge_time.empty() ? merge_time_limit(a.runs) : a.slurm_merge_time));
   std::ofstream f(a.emit_slurm);
   f << text;
   if (!f.good()) throw InputError(a.emit_slurm + ": cannot write the Slurm script");
@@ -376,6 +401,10 @@ void add_sweep_command(CLI::App& app, Globals& globals) {
   cmd->add_option("--slurm-cpus", args->slurm_cpus, "CPUs per task, also --jobs (default 2)");
   cmd->add_option("--slurm-mem", args->slurm_mem, "memory per task (default 4G)");
   cmd->add_option("--slurm-partition", args->slurm_partition, "partition (default: the cluster's)");
+  cmd->add_option("--slurm-merge-time", args->slurm_merge_time,
+                  "time limit of the merge job (default: 20 ms a run, at least 00:10:00; 10^6 runs: 05:33:20)");
+  cmd->add_option("--slurm-merge-mem", args->slurm_merge_mem,
+                  "memory of the merge job (default: 512 MiB + 8 KiB a run; 10^6 runs: 8325M)");
   cmd->callback([args, &globals]() { globals.exit_code = sweep_command(*args, globals); });
 }
 

@@ -347,6 +347,20 @@ TEST_CASE("--emit-slurm writes a job array and a dependent merge (run by a stand
   CHECK(script.find("#SBATCH --array=0-2") != std::string::npos);
   CHECK(script.find("--dependency=afterok:") != std::string::npos);
   CHECK(script.find("--kill-on-invalid-dep=yes") != std::string::npos);
+  // The merge job's limits grow with the campaign (20 ms and 8 KiB a run, at least 10 min, 512 MiB).
+  CHECK(script.find("#SBATCH --time=00:10:00\n") != std::string::npos);
+  CHECK(script.find("#SBATCH --mem=513M\n") != std::string::npos);
+  REQUIRE(run("sweep " + cfg + " --runs 1000000 --out " + out.string() + " --emit-slurm " +
+              (d / "big.sh").string() + " --slurm-shards 1000").code == 0);
+  const std::string big = read_file(d / "big.sh");
+  CHECK(big.find("#SBATCH --array=0-999") != std::string::npos);
+  CHECK(big.find("#SBATCH --time=05:33:20\n") != std::string::npos);
+  CHECK(big.find("#SBATCH --mem=8325M\n") != std::string::npos);
+  REQUIRE(run("sweep " + cfg + " --runs 1000000 --out " + out.string() + " --emit-slurm " +
+              (d / "big2.sh").string() + " --slurm-merge-time 2-00:00:00 --slurm-merge-mem 16G").code == 0);
+  const std::string big2 = read_file(d / "big2.sh");
+  CHECK(big2.find("#SBATCH --time=2-00:00:00\n") != std::string::npos);
+  CHECK(big2.find("#SBATCH --mem=16G\n") != std::string::npos);
   REQUIRE(shell("PATH=" + bin.string() + ":$PATH bash " + (d / "submit.sh").string() + " > /dev/null 2>&1") == 0);
   REQUIRE(run("sweep " + cfg + " --runs 6 -q --out " + (d / "local").string()).code == 0);
   CHECK(strip_wall(read_file(out / "summary.csv")) == strip_wall(read_file(d / "local" / "summary.csv")));
