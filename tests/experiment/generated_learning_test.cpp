@@ -187,10 +187,11 @@ TEST_CASE("generated unstable plants with measurement noise 1e-3: default and mo
   CHECK(median(mb.error) <= 2e-2);
   CHECK(count_at_most(mb.error, 0.5 - 1e-12) == kPlants);
   // The model-free default (least squares, one sweep per update under noise): measured median
-  // 0.068 with 7 of 30 plants >= 0.5. The target (median <= 5e-2, at most 1 plant >= 0.5) is not
-  // met; this bounds it against regression only.
+  // 0.066 with 8 of 30 plants >= 0.5. The target (median <= 5e-2, at most 1 plant >= 0.5) is not
+  // met by any model-free setting (the survey below); this bounds the default against regression
+  // only, with room for a rounding-level change to flip a plant near 0.5 (they are chaotic).
   CHECK(median(def.error) <= 0.1);
-  CHECK(kPlants - count_at_most(def.error, 0.5 - 1e-12) <= 8);
+  CHECK(kPlants - count_at_most(def.error, 0.5 - 1e-12) <= 10);
 }
 
 // Hidden survey (`test_experiment "[.survey]"`, about 20 s): the noisy plants above under every
