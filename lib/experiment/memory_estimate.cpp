@@ -129,6 +129,13 @@ StageMemory estimate_stage_memory(const StageSpec& stage, Storage storage) {
                            agent::feature_count(static_cast<Eigen::Index>(nx + 2 * ma))) + 1.0;
       working += 8.0 * (3 * q * columns + q * fx + 3 * q * q + 6 * q);
     }
+    // The instrumental variants' 32-row buffer of ψ and [φ; 1; φ_x; c] (ψ has at most the 2SLS
+    // instruments' q entries; the just-identified ones have `columns`).
+    if (stage.learner.instrument != agent::Instrument::kNone) {
+      const double q = std::max(columns, static_cast<double>(agent::feature_count(
+                                             static_cast<Eigen::Index>(nx + 2 * ma))) + 1.0);
+      working += 8.0 * 32 * (q + columns + fx + 1);
+    }
   } else {
     // The learner's epoch regressor Phi (rows x columns), its QR copy, and three row vectors.
     working += 8.0 * epoch * (2 * columns + 3);
