@@ -127,7 +127,6 @@ QLearner::QLearner(const LearnerOptions& options, Eigen::Index nx, Eigen::Index 
       sweep_hc_.resize(nc_);
     }
     psi_.resize(nq_);
-    reg_.resize(nc_);
     phix_.resize(nfx_);
     const bool two_stage = options.instrument == Instrument::kLagged2sls;
     W_.resize(two_stage ? nx_ + 2 * ma_ : d_);

@@ -281,7 +281,7 @@ class QLearner {
   /// Adds the buffered rows to Spp, A1, A2, bc and psi_sq, bitwise as adding them one by one.
   /// Does not allocate.
   void add_instrument_rows();
-  Eigen::VectorXd bc_, psi_sq_, psi_, reg_, phix_, W_, X_prev_, X_next_prev_, g_, row_scale_,
+  Eigen::VectorXd bc_, psi_sq_, psi_, phix_, W_, X_prev_, X_next_prev_, g_, row_scale_,
       sys_rhs_;
   Eigen::MatrixXd SHS_, HS_, null_full_, H_saved_, K_saved_;
   bool chained_{false};  ///< X_next_prev_ holds the previous transition's X'
