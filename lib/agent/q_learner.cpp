@@ -1,5 +1,7 @@
 #include "agent/q_learner.hpp"
 
+#include "common/cpu.hpp"
+
 #include <cassert>
 #if defined(__x86_64__)
 #include <immintrin.h>
@@ -457,6 +459,18 @@ namespace {
 template <int Rows>
 using FoldColumn = Eigen::Map<Eigen::Matrix<double, Rows, 1>>;
 
+// The Householder reflection that zeroes b (‖b‖² = xb2 > 0) against the diagonal entry x0:
+// β = −sign(x0)·‖[x0; b]‖, v0 = x0 − β, τ = −v0/β (fold_rows has the derivation).
+struct Reflection {
+  double beta, v0, tau;
+};
+inline Reflection reflection(double x0, double xb2) {
+  const double norm = std::sqrt(x0 * x0 + xb2);
+  const double beta = x0 >= 0.0 ? -norm : norm;
+  const double v0 = x0 - beta;
+  return {beta, v0, -v0 / beta};
+}
+
 // A partial block (the rows buffered when a solve comes before the buffer is full).
 void fold_householder(Eigen::MatrixXd& R, Eigen::MatrixXd& buf, Eigen::Index b,
                       Eigen::VectorXd& u_store) {
@@ -466,11 +480,7 @@ void fold_householder(Eigen::MatrixXd& R, Eigen::MatrixXd& buf, Eigen::Index b,
     FoldColumn<Eigen::Dynamic> bj(buf.data() + j * ld, b);
     const double xb2 = bj.squaredNorm();
     if (xb2 == 0.0) continue;
-    const double x0 = R(j, j);
-    const double norm = std::sqrt(x0 * x0 + xb2);
-    const double beta = x0 >= 0.0 ? -norm : norm;
-    const double v0 = x0 - beta;
-    const double tau = -v0 / beta;
+    const auto [beta, v0, tau] = reflection(R(j, j), xb2);
     u = bj / v0;
     R(j, j) = beta;
     bj.setZero();
@@ -520,11 +530,7 @@ void fold_block_default(double* R, Eigen::Index N, double* buf, Eigen::Index ld,
     const double xb2 = lanes_dot_sse2<Rows>(bj, bj);
     if (xb2 == 0.0) continue;
     double& rjj = R[j + j * N];
-    const double x0 = rjj;
-    const double norm = std::sqrt(x0 * x0 + xb2);
-    const double beta = x0 >= 0.0 ? -norm : norm;
-    const double v0 = x0 - beta;
-    const double tau = -v0 / beta;
+    const auto [beta, v0, tau] = reflection(rjj, xb2);
     const __m128d v0v = _mm_set1_pd(v0);
     for (int i = 0; i < Rows; i += 2) {
       _mm_storeu_pd(u + i, _mm_div_pd(_mm_loadu_pd(bj + i), v0v));
@@ -557,11 +563,7 @@ void fold_block_default(double* R, Eigen::Index N, double* buf, Eigen::Index ld,
     const double xb2 = dot(bj, bj);
     if (xb2 == 0.0) continue;
     double& rjj = R[j + j * N];
-    const double x0 = rjj;
-    const double norm = std::sqrt(x0 * x0 + xb2);
-    const double beta = x0 >= 0.0 ? -norm : norm;
-    const double v0 = x0 - beta;
-    const double tau = -v0 / beta;
+    const auto [beta, v0, tau] = reflection(rjj, xb2);
     for (int i = 0; i < Rows; ++i) {
       u[i] = bj[i] / v0;
       bj[i] = 0.0;
@@ -602,11 +604,7 @@ __attribute__((target("avx2"))) void fold_block_avx2(double* R, Eigen::Index N, 
     const double xb2 = finish_lanes(sq);
     if (xb2 == 0.0) continue;
     double& rjj = R[j + j * N];
-    const double x0 = rjj;
-    const double norm = std::sqrt(x0 * x0 + xb2);
-    const double beta = x0 >= 0.0 ? -norm : norm;
-    const double v0 = x0 - beta;
-    const double tau = -v0 / beta;
+    const auto [beta, v0, tau] = reflection(rjj, xb2);
     const __m256d v0v = _mm256_set1_pd(v0);
     __m256d uv[kChunks];
     for (int c = 0; c < kChunks; ++c) {
@@ -646,11 +644,7 @@ void fold_block(Eigen::MatrixXd& R, Eigen::MatrixXd& buf, Eigen::VectorXd& u, bo
 
 bool QLearner::avx2_available() {
 #if SCL_AGENT_AVX2_DISPATCH
-  static const bool available = [] {
-    __builtin_cpu_init();
-    return __builtin_cpu_supports("avx2") != 0;
-  }();
-  return available;
+  return cpu_has_avx2();
 #else
   return false;
 #endif

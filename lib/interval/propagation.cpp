@@ -1,5 +1,7 @@
 #include "interval/propagation.hpp"
 
+#include "common/cpu.hpp"
+
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -114,11 +116,7 @@ Propagator::Propagator(Eigen::Index nx, Eigen::Index m, Eigen::Index max_horizon
 
 bool Propagator::avx2_available() {
 #if SCL_INTERVAL_AVX2_DISPATCH
-  static const bool available = [] {
-    __builtin_cpu_init();
-    return __builtin_cpu_supports("avx2") != 0;
-  }();
-  return available;
+  return cpu_has_avx2();
 #else
   return false;
 #endif
