@@ -44,20 +44,10 @@ enum class Mode { kOffline, kOnline };
 // plant with other weights, Q = 10 I, R = 0.1 I: a design the user may have, not K*).
 // The learner's settings are the defaults unless the caller changes them.
 StageSpec stage(const scl_test::Generated& g, Mode mode) {
-  StageSpec s;
-  s.name = "generated";
+  StageSpec s = scl_test::generated_stage(g, "generated", 100.0);
   s.dt = 0.01;
   s.duration = mode == Mode::kOffline ? 3.0 : 300.0;
   s.episodes = mode == Mode::kOffline ? 100 : 1;
-  plant::LtiParams lti;
-  lti.A = g.A;
-  lti.B = g.B;
-  s.plant = lti;
-  for (Eigen::Index i = 0; i < g.A.rows(); ++i)
-    s.task.errors.push_back({"x" + std::to_string(i), "", 100.0});
-  for (Eigen::Index j = 0; j < g.B.cols(); ++j)
-    s.task.agent_inputs.push_back("u" + std::to_string(j));
-  s.task.input_weight = {1.0};
   s.task.discount = 0.99;
   s.excitation = signal::GaussianExcitation{{0.0}, {1.0}};
   s.initial_state = {{{"*"}, -1.0, 1.0}};

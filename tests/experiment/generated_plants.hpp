@@ -3,8 +3,10 @@
 #include <Eigen/Dense>
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <string>
 
 #include "common/rng.hpp"
+#include "experiment/spec.hpp"
 
 namespace scl_test {
 
@@ -41,6 +43,25 @@ inline Generated generate(scl::Rng& rng, const GeneratorRange& range = {}) {
     const auto& s = svd.singularValues();
     if (s(s.size() - 1) > 1e-6 * s(0)) return g;
   }
+}
+
+/// A stage on plant g (continuous, its default state and input names x0…, u0…): every state an
+/// error of `weight` against no reference, every input the agent's, input weight 1; dt, duration,
+/// the learner and the rest are the caller's.
+inline scl::experiment::StageSpec generated_stage(const Generated& g, const std::string& name,
+                                                  double weight) {
+  scl::experiment::StageSpec s;
+  s.name = name;
+  scl::plant::LtiParams lti;
+  lti.A = g.A;
+  lti.B = g.B;
+  s.plant = lti;
+  for (Eigen::Index i = 0; i < g.A.rows(); ++i)
+    s.task.errors.push_back({"x" + std::to_string(i), "", weight});
+  for (Eigen::Index j = 0; j < g.B.cols(); ++j)
+    s.task.agent_inputs.push_back("u" + std::to_string(j));
+  s.task.input_weight = {1.0};
+  return s;
 }
 
 }  // namespace scl_test

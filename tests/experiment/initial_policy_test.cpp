@@ -28,18 +28,9 @@ constexpr double kGainTolerance = 1e-6;
 // iteration, Q = I, R = I, γ = 0.995 (a 4 s horizon: K* stabilises every generated plant), x0
 // uniform in [−1, 1], excitation N(0, 1) on every input.
 StageSpec online_pi_stage(const scl_test::Generated& g, agent::Estimator estimator) {
-  StageSpec s;
-  s.name = "online_pi";
+  StageSpec s = scl_test::generated_stage(g, "online_pi", 1.0);
   s.dt = 0.02;
   s.duration = 20.0;
-  plant::LtiParams lti;
-  lti.A = g.A;
-  lti.B = g.B;
-  s.plant = lti;
-  for (Eigen::Index i = 0; i < g.A.rows(); ++i)
-    s.task.errors.push_back({"x" + std::to_string(i), "", 1.0});
-  for (Eigen::Index j = 0; j < g.B.cols(); ++j) s.task.agent_inputs.push_back("u" + std::to_string(j));
-  s.task.input_weight = {1.0};
   s.task.discount = 0.995;
   s.learner.algorithm = agent::Algorithm::kPolicyIteration;
   s.learner.estimator = estimator;

@@ -26,18 +26,10 @@ using scl_test::generate;
 // plants 0, 2 and 3 diverge (early estimates from few data drive the unstable plant away); with
 // one sweep per update 14 of 20 stabilise, median gain error 0.56 (VI is far from converged).
 StageSpec noisy_stage(const Generated& g) {
-  StageSpec s;
-  s.name = "generated";
+  StageSpec s = scl_test::generated_stage(g, "generated", 1.0);
   s.dt = 0.02;
   s.duration = 3.0;
   s.episodes = 20;
-  plant::LtiParams lti;
-  lti.A = g.A;
-  lti.B = g.B;
-  s.plant = lti;
-  for (Eigen::Index i = 0; i < g.A.rows(); ++i) s.task.errors.push_back({"x" + std::to_string(i), "", 1.0});
-  for (Eigen::Index j = 0; j < g.B.cols(); ++j) s.task.agent_inputs.push_back("u" + std::to_string(j));
-  s.task.input_weight = {1.0};
   s.task.discount = 0.995;
   s.learner.algorithm = agent::Algorithm::kValueIteration;
   s.learner.estimator = agent::Estimator::kAllData;

@@ -12,6 +12,7 @@
 #include "config/loader.hpp"
 #include "experiment/run.hpp"
 #include "experiment/stages.hpp"
+#include "shipped_configs.hpp"
 #include "io/hdf5_writer.hpp"
 
 using namespace scl;
@@ -156,21 +157,12 @@ void check_decimated_rows(const StageRecord& full, const StageRecord& dec) {
   }
 }
 
-StageSpec safe_stage() {
-  StageSpec spec = scl_test::one_mass_stage();
-  SherpaSpec sherpa;
-  sherpa.restricted = {"m3.x"};
-  sherpa.closeness = {{{"m3.*"}, 0.2}};
-  spec.safety = sherpa;
-  spec.noise.std = {0.001};
-  return spec;
-}
 
 }  // namespace
 
 TEST_CASE("record levels: decimated rows are the full record's every N-th, bitwise",
           "[experiment][record]") {
-  StageSpec spec = safe_stage();
+  StageSpec spec = scl_test::safe_one_mass_stage();
   spec.episodes = 2;  // offline: episode resets inside the series
   const StageRecord full = run_stage(spec, StageContext{});
   REQUIRE(full.steps == 2 * spec.steps());
@@ -187,7 +179,7 @@ TEST_CASE("record levels: decimated rows are the full record's every N-th, bitwi
 
 TEST_CASE("record levels: a summary record keeps the full record's outcome and no series",
           "[experiment][record]") {
-  StageSpec spec = safe_stage();
+  StageSpec spec = scl_test::safe_one_mass_stage();
   const StageRecord full = run_stage(spec, StageContext{});
   spec.record = summary();
   const StageRecord sum = run_stage(spec, StageContext{});
@@ -203,10 +195,7 @@ TEST_CASE("record levels: a summary record keeps the full record's outcome and n
 TEST_CASE("record levels: the shipped configs' metrics and files agree across levels",
           "[experiment][record]") {
   namespace fs = std::filesystem;
-  std::vector<fs::path> configs;
-  for (const auto& e : fs::recursive_directory_iterator(fs::path(SCL_SOURCE_DIR) / "configs"))
-    if (e.path().extension() == ".yaml") configs.push_back(e.path());
-  std::sort(configs.begin(), configs.end());
+  const std::vector<fs::path> configs = scl_test::shipped_configs();
   REQUIRE(configs.size() >= 9);
   const fs::path dir = fs::temp_directory_path() / "scl-record-levels-test";
   fs::create_directories(dir);

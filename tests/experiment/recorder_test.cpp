@@ -28,15 +28,6 @@ std::string layout_section() {
   return text.substr(begin, end - begin);
 }
 
-StageSpec safe_stage() {
-  StageSpec spec = scl_test::one_mass_stage();
-  SherpaSpec sherpa;
-  sherpa.restricted = {"m3.x"};
-  sherpa.closeness = {{{"m3.*"}, 0.2}};
-  spec.safety = sherpa;
-  spec.noise.std = {0.001};
-  return spec;
-}
 
 struct Parts {
   explicit Parts(const StageSpec& spec)
@@ -55,7 +46,7 @@ struct Parts {
 }  // namespace
 
 TEST_CASE("recorder: a stage's record has the documented HDF5 layout", "[experiment]") {
-  const StageSpec spec = safe_stage();
+  const StageSpec spec = scl_test::safe_one_mass_stage();
   const StageRecord rec = run_stage(spec, StageContext{});
   const std::string layout = layout_section();
   const Eigen::Index N = rec.steps, n = 2, p = 2, m = 1, ma = 1, d = n + p + ma, r = 1;
@@ -131,7 +122,7 @@ TEST_CASE("recorder: a stage's record has the documented HDF5 layout", "[experim
 
 TEST_CASE("recorder: FSS steps are counted before a model, with the filter and after a certificate",
           "[experiment]") {
-  StageSpec spec = safe_stage();
+  StageSpec spec = scl_test::safe_one_mass_stage();
   spec.initial_state = {{{"m3.x"}, 0.6, 0.6}};  // beyond the fatal bound 0.5
   Parts parts(spec);
   Recorder& rec = parts.rec;
@@ -167,7 +158,7 @@ TEST_CASE("recorder: FSS steps are counted before a model, with the filter and a
 }
 
 TEST_CASE("recorder: filter modes and rejected updates are counted by kind", "[experiment]") {
-  StageSpec spec = safe_stage();
+  StageSpec spec = scl_test::safe_one_mass_stage();
   Parts parts(spec);
   Recorder& rec = parts.rec;
   Eigen::VectorXd y(4), u = Eigen::VectorXd::Zero(1);
@@ -215,7 +206,7 @@ TEST_CASE("recorder: filter modes and rejected updates are counted by kind", "[e
 }
 
 TEST_CASE("recorder: the mode counts of a SHERPA stage add up to its active steps", "[experiment]") {
-  const StageRecord rec = run_stage(safe_stage(), StageContext{});
+  const StageRecord rec = run_stage(scl_test::safe_one_mass_stage(), StageContext{});
   std::int64_t active = 0, certified = 0;
   for (const std::int8_t mode : rec.safety_mode) {
     active += mode >= 0;

@@ -40,4 +40,15 @@ inline scl::experiment::StageSpec two_mass_supervised_stage() {
   return s;
 }
 
+/// one_mass_stage with SHERPA (m3.x restricted, closeness 0.2) and measurement noise 0.001.
+inline scl::experiment::StageSpec safe_one_mass_stage() {
+  scl::experiment::StageSpec spec = one_mass_stage();
+  scl::experiment::SherpaSpec sherpa;
+  sherpa.restricted = {"m3.x"};
+  sherpa.closeness = {{{"m3.*"}, 0.2}};
+  spec.safety = sherpa;
+  spec.noise.std = {0.001};
+  return spec;
+}
+
 }  // namespace scl_test

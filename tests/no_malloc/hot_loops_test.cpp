@@ -43,6 +43,7 @@
 #include "signal/reference.hpp"
 #include "sysid/instrumental_identifier.hpp"
 #include "sysid/least_squares_identifier.hpp"
+#include "shipped_configs.hpp"
 
 #ifndef EIGEN_RUNTIME_NO_MALLOC
 #error "build this test with alloc_guard.hpp force-included"
@@ -448,10 +449,7 @@ TEST_CASE("instrumental identifier: observe()", "[no_malloc][sysid]") {
 
 TEST_CASE("stage runner: the step loop with recording, for every config", "[no_malloc][experiment]") {
   namespace fs = std::filesystem;
-  std::vector<fs::path> configs;
-  for (const auto& e : fs::recursive_directory_iterator(fs::path(SCL_SOURCE_DIR) / "configs"))
-    if (e.path().extension() == ".yaml") configs.push_back(e.path());
-  std::sort(configs.begin(), configs.end());
+  const std::vector<fs::path> configs = scl_test::shipped_configs();
   REQUIRE(configs.size() >= 9);
   // The production logger path: debug messages (rejected epochs) are filtered, not formatted.
   spdlog::default_logger_raw()->set_level(spdlog::level::warn);
