@@ -43,6 +43,7 @@ find_package(CLI11 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(ZLIB REQUIRED)  # run packs (lib/io/run_pack.cpp); a dependency of libhdf5-dev anyway
 find_package(Threads REQUIRED)
 
 configure_file(lib/common/version.hpp.in ${CMAKE_BINARY_DIR}/generated/scl/version.hpp @ONLY)

@@ -23,7 +23,7 @@ file(WRITE ${embedded_cpp}.in
 configure_file(${embedded_cpp}.in ${embedded_cpp} COPYONLY)
 
 add_executable(scl main.cpp common.cpp cmd_run.cpp cmd_validate.cpp cmd_optimum.cpp cmd_sweep.cpp
-  cmd_bench.cpp cmd_merge.cpp cmd_stats.cpp optimum_check.cpp ${embedded_cpp})
+  cmd_bench.cpp cmd_merge.cpp cmd_stats.cpp cmd_unpack.cpp optimum_check.cpp shard_pack.cpp ${embedded_cpp})
 target_include_directories(scl PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(scl PRIVATE scl::experiment scl::config scl::io CLI11::CLI11 spdlog::spdlog
   fmt::fmt Threads::Threads)

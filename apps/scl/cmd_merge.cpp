@@ -10,7 +10,9 @@
 #include "commands.hpp"
 #include "common.hpp"
 #include "common/error.hpp"
+#include "shard_pack.hpp"
 #include "io/hdf5_writer.hpp"
+#include "io/run_pack.hpp"
 #include "io/summary_table.hpp"
 
 namespace scl::app {
@@ -45,7 +47,30 @@ void add_merge_command(CLI::App& app, Globals& globals) {
   cmd->callback([inputs, out, &globals]() {
     namespace fs = std::filesystem;
     std::map<std::tuple<std::string, std::uint64_t, int>, io::SummaryRow> rows;
-    std::size_t read = 0, verified = 0, unverified = 0;
+    std::size_t read = 0, verified = 0, unverified = 0, packed = 0;
+    // A shard's run pack (scl sweep --pack), opened and verified once: per seed, why it is
+    // damaged ("" if not). Null when the shard has none.
+    struct VerifiedPack {
+      std::unique_ptr<io::RunPack> pack;
+      std::vector<std::string> why;
+    };
+    std::map<std::pair<std::string, std::string>, VerifiedPack> packs;
+    const auto pack_of = [&](const fs::path& dir, const std::string& config) -> VerifiedPack& {
+      auto [it, fresh] = packs.try_emplace({dir.string(), config});
+      if (fresh) {
+        const fs::path path = ShardPack::pack_path(dir, config);
+        std::error_code ec;
+        if (fs::is_regular_file(path, ec)) {
+          try {
+            it->second.pack = std::make_unique<io::RunPack>(path.string());
+          } catch (const RunError& e) {
+            throw InputError(std::string(e.what()) + " (rerun the shard: scl sweep --resume --pack)");
+          }
+          it->second.why = it->second.pack->verify();
+        }
+      }
+      return it->second;
+    };
     for (const auto& in : *inputs) {
       const fs::path p = fs::is_directory(in) ? fs::path(in) / "summary.csv" : fs::path(in);
       for (const auto& r : io::read_summary_csv(p.string())) {
@@ -63,6 +88,17 @@ void add_merge_command(CLI::App& app, Globals& globals) {
               throw InputError(fmt::format("{}: {} (rerun it: scl sweep --resume)", file.string(), why));
             } else {
               ++verified;
+            }
+          } else if (const VerifiedPack& vp = pack_of(in, r.config); vp.pack) {
+            // Packed: its stored bytes against the index's sha256 (a packed file's own datasets were
+            // digested when it was written and checked when a --resume reused it; scl unpack
+            // --verify checks them again).
+            if (const io::PackEntry* e = vp.pack->find(r.seed); e != nullptr) {
+              const std::string& why = vp.why[static_cast<std::size_t>(e - vp.pack->entries().data())];
+              if (!why.empty())
+                throw InputError(fmt::format("{}: {} (rerun it: scl sweep --resume --pack)", vp.pack->path(), why));
+              ++verified;
+              ++packed;
             }
           }
         }
@@ -91,9 +127,9 @@ void add_merge_command(CLI::App& app, Globals& globals) {
       throw;
     }
     if (!globals.quiet)
-      eprint("scl merge: {} rows read, {} unique (config, seed, stage), {} result files verified{}; wrote "
+      eprint("scl merge: {} rows read, {} unique (config, seed, stage), {} result files verified{}{}; wrote "
              "{}/summary.csv and summary.h5\n",
-             read, table.size(), verified,
+             read, table.size(), verified, packed > 0 ? fmt::format(" ({} of them packed)", packed) : std::string(),
              unverified > 0 ? fmt::format(" ({} without a digest)", unverified) : std::string(), *out);
     globals.exit_code = kOk;
   });

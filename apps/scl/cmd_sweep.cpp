@@ -28,12 +28,19 @@
 #include "experiment/run.hpp"
 #include "io/hdf5_writer.hpp"
 #include "scl/version.hpp"
+#include "shard_pack.hpp"
 
 namespace scl::app {
 
 namespace {
 
 constexpr int kMaxJobs = 256;
+/// --emit-slurm packs each shard (--pack) from this many runs of the campaign on, unless
+/// --no-pack: a thousand result files or more is where a cluster's file count starts to matter
+/// (docs/campaigns.md).
+constexpr int kPackDefaultRuns = 1000;
+/// --pack holds a batch of compressed runs in memory: runs estimated above this are refused.
+constexpr std::uint64_t kMaxPackedRunBytes = std::uint64_t{256} << 20;
 
 struct SweepArgs {
   std::string config;
@@ -47,6 +54,7 @@ struct SweepArgs {
   std::string record;  ///< --record: "" (the config's, else summary), full, summary, decimated:N
   std::string compress;  ///< --compress: "" (integers), integers, all, none
   bool resume{false};
+  std::optional<bool> pack;  ///< --pack / --no-pack; unset: off (on for --emit-slurm of kPackDefaultRuns runs)
   std::string emit_slurm;  ///< write a submission script instead of running
   int slurm_shards{4};
   std::string slurm_time{"01:00:00"};
@@ -110,6 +118,7 @@ int emit_slurm(const SweepArgs& a, const std::string& self) {
   for (const auto& s : a.sets) sets += " --set " + shell_quote(s);
   if (!a.record.empty()) sets += " --record " + shell_quote(a.record);
   if (!a.compress.empty()) sets += " --compress " + shell_quote(a.compress);
+  if (a.pack.value_or(a.runs >= kPackDefaultRuns)) sets += " --pack";
   const std::string part = a.slurm_partition.empty() ? "" : "#SBATCH --partition=" + a.slurm_partition + "\n";
   std::string shards;
   for (int i = 0; i < a.slurm_shards; ++i) shards += " " + shell_quote(out + "/shard-" + std::to_string(i));
@@ -167,6 +176,16 @@ std::pair<int, int> parse_shard(const std::string& s) {
   return {i, n};
 }
 
+/// True if process `pid` has exited but is not reaped yet (state Z in /proc/<pid>/stat): a
+/// writer killed with its parent, under a PID 1 that does not reap (a container), stays a zombie.
+bool is_zombie(pid_t pid) {
+  std::ifstream in(fmt::format("/proc/{}/stat", pid));
+  std::string stat;
+  if (!std::getline(in, stat)) return false;
+  const auto paren = stat.rfind(')');  // "pid (comm) S ...": comm may hold spaces or ')'
+  return paren != std::string::npos && paren + 2 < stat.size() && stat[paren + 2] == 'Z';
+}
+
 /// Removes "<name>.h5.tmp.<pid>" files in `dir` left by a process that no longer exists (kill -9
 /// during a write); a live writer's temporary is left alone. Returns how many were removed.
 int remove_stale_temporaries(const std::filesystem::path& dir) {
@@ -183,7 +202,7 @@ int remove_stale_temporaries(const std::filesystem::path& dir) {
         pid_text.find_first_not_of("0123456789") != std::string::npos)
       continue;
     const auto pid = static_cast<pid_t>(std::stol(pid_text));
-    if (pid <= 0 || (::kill(pid, 0) != 0 && errno == ESRCH)) {
+    if (pid <= 0 || (::kill(pid, 0) != 0 && errno == ESRCH) || is_zombie(pid)) {
       std::error_code rm;
       if (fs::remove(it->path(), rm)) ++removed;
     }
@@ -237,6 +256,25 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
     if (stale > 0 && !globals.quiet)
       eprint("scl sweep: removed {} temporary file(s) of interrupted writers in {}\n", stale, dir.string());
   }
+  // --pack; a --resume of a directory holding a pack goes on packing into it.
+  bool pack = args.pack.value_or(false);
+  if (!args.pack && args.resume && std::filesystem::exists(ShardPack::pack_path(dir, base.name))) {
+    pack = true;
+    if (!globals.quiet)
+      eprint("scl sweep: {} exists: resuming into it (--pack; --no-pack to leave it alone)\n",
+             ShardPack::pack_path(dir, base.name).string());
+  }
+  std::unique_ptr<ShardPack> packer;
+  if (pack) {
+    const std::uint64_t run_disk = experiment::estimate_run_disk(base);
+    if (run_disk > kMaxPackedRunBytes)
+      throw InputError(fmt::format("--pack: a run of {} is estimated at {} (above {}); a pack is for many small runs: "
+                                   "record less (--record summary or decimated:N) or sweep without --pack",
+                                   base.name, experiment::format_bytes(run_disk),
+                                   experiment::format_bytes(kMaxPackedRunBytes)));
+    check_output_file(ShardPack::pack_path(dir, base.name).string(), base.source);
+    packer = std::make_unique<ShardPack>(dir, base.name, kVersion, args.resume, globals.quiet);
+  }
   install_signal_handlers();
   // This shard's seeds: a contiguous block of the runs.
   int first = 0, last = args.runs;
@@ -262,17 +300,28 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
     const auto seed = args.first_seed + static_cast<std::uint64_t>(first + i);
     if (!std::filesystem::exists(dir / fmt::format("{}-seed{}.h5", base.name, seed), ec)) ++to_write;
   }
+  // With --pack, the pack is another copy of the runs (the old and new pack exist at once while a
+  // batch is written; compressed, they take less than the files they come from).
   check_disk(base, (dir / fmt::format("{}-seed{}.h5", base.name, args.first_seed + first)).string(),
-             std::min<std::uint64_t>(to_write, static_cast<std::uint64_t>(count)),
+             std::min<std::uint64_t>(to_write, static_cast<std::uint64_t>(count)) +
+                 (packer ? static_cast<std::uint64_t>(count) : 0),
              512 * static_cast<std::uint64_t>(count) * base.stages.size());
   std::vector<RunRow> rows(static_cast<std::size_t>(count));
   std::atomic<int> next{0};
   std::atomic<int> done_count{0}, resumed{0}, failed_count{0};
   const auto start = std::chrono::steady_clock::now();
   std::mutex print_mutex;
+  // A pack that cannot be written (a full disk) stops the sweep: the runs stay as files, which
+  // --resume packs.
+  std::atomic<bool> pack_failed{false};
+  std::string pack_failure;
+  const auto pack_error = [&](const std::string& what) {
+    std::lock_guard<std::mutex> lock(print_mutex);
+    if (!pack_failed.exchange(true)) pack_failure = what;
+  };
   auto worker = [&]() {
     for (int i = next++; i < count; i = next++) {
-      if (stop_flag().load()) return;
+      if (stop_flag().load() || pack_failed.load()) return;
       RunRow& row = rows[static_cast<std::size_t>(i)];
       row.seed = args.first_seed + static_cast<std::uint64_t>(first + i);
       const auto file = dir / fmt::format("{}-seed{}.h5", base.name, row.seed);
@@ -280,31 +329,71 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
       experiment::RunSpec spec = base;
       spec.seed = row.seed;
       spec.resolved_yaml = config::to_yaml(spec);
-      if (args.resume && std::filesystem::exists(file, exists_error)) {
-        // Reused only if complete, made by this very config (provenance) and undamaged.
-        std::string why;
+      // Reused only if complete, made by this very config (provenance) and undamaged; fills
+      // row.stages. Returns why not.
+      const auto reusable = [&](const std::filesystem::path& f) -> std::string {
         try {
-          const io::RunSummary done = io::read_summary(file.string());
+          const io::RunSummary done = io::read_summary(f.string());
+          std::string why;
           if (!done.complete) why = "incomplete";
           else if (done.seed != row.seed) why = fmt::format("seed {} in the file", done.seed);
           else if (done.config_sha256 != Sha256::of(spec.resolved_yaml))
             why = "made by another config or other --set values (config_sha256 differs)";
-          else why = io::verify_result(file.string());
-          if (why.empty()) {
-            for (std::size_t s = 0; s < done.stages.size(); ++s)
-              row.stages.push_back(
-                  summary_row(row.seed, static_cast<int>(s), done.stages[s], base.name));
-            row.ok = true;
-            ++resumed;
-            ++done_count;
-            continue;
+          else why = io::verify_result(f.string());
+          if (!why.empty()) return why;
+          for (std::size_t s = 0; s < done.stages.size(); ++s)
+            row.stages.push_back(summary_row(row.seed, static_cast<int>(s), done.stages[s], base.name));
+          return "";
+        } catch (const std::exception& e) {
+          return e.what();
+        }
+      };
+      std::string reuse_error;
+      bool reused = false;
+      if (args.resume && std::filesystem::exists(file, exists_error)) {
+        reuse_error = reusable(file);
+        if (reuse_error.empty()) {
+          reused = true;
+          if (packer) {
+            try {
+              packer->add(row.seed, file);
+            } catch (const std::exception& e) {
+              pack_error(e.what());
+              return;
+            }
+          }
+        } else {
+          reuse_error = file.string() + ": rerun: " + reuse_error;
+        }
+      } else if (args.resume && packer) {
+        // The packed run, checked like a file (unpacked to a temporary: read_summary and
+        // verify_result read files).
+        const auto unpacked = dir / fmt::format("{}-seed{}.unpack.h5.tmp.{}", base.name, row.seed, ::getpid());
+        try {
+          if (packer->extract(row.seed, unpacked.string())) {
+            reuse_error = reusable(unpacked);
+            reused = reuse_error.empty();
+            if (!reused) reuse_error = fmt::format("{} seed {}: rerun: {}", ShardPack::pack_path(dir, base.name).string(),
+                                                   row.seed, reuse_error);
           }
         } catch (const std::exception& e) {
-          why = e.what();
+          reuse_error = fmt::format("{} seed {}: rerun: {}", ShardPack::pack_path(dir, base.name).string(), row.seed,
+                                    e.what());
         }
+        std::error_code rm;
+        std::filesystem::remove(unpacked, rm);
+      }
+      if (reused) {
+        row.ok = true;
+        ++resumed;
+        ++done_count;
+        continue;
+      }
+      row.stages.clear();
+      if (!reuse_error.empty()) {
         // Not reusable: run it again (the write replaces it atomically).
         std::lock_guard<std::mutex> lock(print_mutex);
-        if (!globals.quiet) eprint("scl sweep: {}: rerun: {}\n", file.string(), why);
+        if (!globals.quiet) eprint("scl sweep: {}\n", reuse_error);
       }
       try {
         // Streamed to "<file>.tmp.<pid>" (the disk estimate reserved), renamed when complete.
@@ -319,6 +408,14 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
           row.stages.push_back(
               summary_row(row.seed, static_cast<int>(s), record.stages[s], base.name));
         row.ok = true;
+        if (packer) {
+          try {
+            packer->add(row.seed, file);
+          } catch (const std::exception& e) {
+            pack_error(e.what());
+            return;
+          }
+        }
       } catch (const std::exception& e) {
         row.error = e.what();
         std::lock_guard<std::mutex> lock(print_mutex);
@@ -344,6 +441,16 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
   if (pool.empty()) worker();  // on this thread
   for (auto& t : pool) t.join();
   if (!globals.quiet && isatty(2)) eprint("\n");
+  if (packer && !pack_failed.load()) {
+    try {
+      packer->finish();
+    } catch (const std::exception& e) {
+      pack_error(e.what());
+    }
+  }
+  if (pack_failed.load())
+    eprint("scl sweep: {}; the finished runs stay as single files in {} (scl sweep --resume --pack packs them)\n",
+           pack_failure, dir.string());
 
   // summary.csv: complete or absent, like every result file.
   const auto summary = dir / "summary.csv";
@@ -365,8 +472,12 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
       stab += row.stages.back().stabilising ? 1 : 0;
     }
   if (!globals.quiet)
-    eprint("scl sweep: {} runs ({} resumed, {} failed), stabilising after the last stage: {}/{}; wrote {}\n",
-               count, resumed.load(), failures, stab, complete, summary.string());
+    eprint("scl sweep: {} runs ({} resumed, {} failed), stabilising after the last stage: {}/{}; wrote {}{}\n",
+           count, resumed.load(), failures, stab, complete, summary.string(),
+           packer && !pack_failed.load()
+               ? fmt::format(" and {} ({} runs)", ShardPack::pack_path(dir, base.name).string(), packer->packed())
+               : std::string());
+  if (pack_failed.load()) return kRunFailure;
   if (stop_flag().load()) return kInterrupted;
   return failures > 0 ? kRunFailure : kOk;
 }
@@ -395,6 +506,10 @@ void add_sweep_command(CLI::App& app, Globals& globals) {
   cmd->add_option("--compress", args->compress, kCompressHelp);
   cmd->add_option("--shard", args->shard, "run only share i of n (0-based), e.g. 2/4: a contiguous block of the seeds");
   cmd->add_flag("--resume", args->resume, "skip runs whose result file is complete (their metrics are read back)");
+  cmd->add_flag("--pack,!--no-pack", args->pack,
+                "gather the runs' result files into one run pack, <name>-pack.h5 in --out (each file compressed, "
+                "moved in as batches finish; crash-safe, resumable; scl unpack, merge and load_run read it). "
+                "Default: off; on in --emit-slurm scripts of 1000 runs or more");
   cmd->add_option("--emit-slurm", args->emit_slurm, "write a Slurm submission script (job array + dependent merge) instead of running");
   cmd->add_option("--slurm-shards", args->slurm_shards, "array tasks (default 4)");
   cmd->add_option("--slurm-time", args->slurm_time, "time limit per task (default 01:00:00)");

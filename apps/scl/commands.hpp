@@ -16,6 +16,7 @@ void add_sweep_command(CLI::App& app, Globals& globals);
 void add_bench_command(CLI::App& app, Globals& globals);
 void add_merge_command(CLI::App& app, Globals& globals);
 void add_stats_command(CLI::App& app, Globals& globals);
+void add_unpack_command(CLI::App& app, Globals& globals);
 
 /// `scl` with no subcommand: the default experiment, default output path.
 int run_default(const Globals& globals);

@@ -38,6 +38,7 @@ int main(int argc, char** argv) {
   scl::app::add_bench_command(app, globals);
   scl::app::add_merge_command(app, globals);
   scl::app::add_stats_command(app, globals);
+  scl::app::add_unpack_command(app, globals);
   auto stderr_sink = spdlog::stderr_logger_mt("scl");
   stderr_sink->set_pattern("scl: %l: %v");
   spdlog::set_default_logger(stderr_sink);

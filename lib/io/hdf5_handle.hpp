@@ -97,4 +97,13 @@ std::string dataset_digest(const hsize_t* dims, std::size_t rank, const void* da
 /// data_sha256: SHA-256 of "<path> <dataset digest>\n" for every dataset, in path order.
 std::string combine_digests(const std::map<std::string, std::string>& digests);
 
+/// Opens a file read-only through lib/io's checked driver (every metadata read bounds-checked
+/// against the file's size: a damaged or hostile file is an Hdf5Error, not a crash). Callers hold
+/// library_mutex().
+Handle open_checked_file(const std::string& path);
+/// A scalar string / integer attribute `name` of `obj` (at `where`, for messages).
+/// @throws Hdf5Error naming it when missing or of another type or shape.
+std::string read_string_attr(hid_t obj, const std::string& where, const char* name);
+long long read_integer_attr(hid_t obj, const std::string& where, const char* name);
+
 }  // namespace scl::io::detail

@@ -453,6 +453,18 @@ std::string verify_file(const std::string& file_path) {
 
 }  // namespace
 
+namespace detail {
+
+Handle open_checked_file(const std::string& path) { return open_checked(path); }
+std::string read_string_attr(hid_t obj, const std::string& where, const char* name) {
+  return read_string(obj, where, name);
+}
+long long read_integer_attr(hid_t obj, const std::string& where, const char* name) {
+  return read_integer(obj, where, name);
+}
+
+}  // namespace detail
+
 std::string verify_result(const std::string& path) {
   try {
     const std::lock_guard<std::mutex> lock(detail::library_mutex());

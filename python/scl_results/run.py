@@ -371,9 +371,11 @@ class Stage:
 
 
 class Run:
-    def __init__(self, path):
+    def __init__(self, path, file=None):
+        """`path` names the run (a file, or 'pack.h5#seed'); `file`, if given, is what h5py
+        opens instead of `path` (a file-like object: a packed run's bytes)."""
         self.path = path
-        with h5py.File(path, "r") as f:
+        with h5py.File(path if file is None else file, "r") as f:
             at = f.attrs
             self.attrs = {k: at[k] for k in at.keys()}
             self.config_yaml = _text(at.get("config", ""))
@@ -423,8 +425,19 @@ class Run:
             "" if self.complete is not False else ", incomplete")
 
 
-def load_run(path):
-    """Reads one scl result file (HDF5). Raises OSError if it cannot be opened."""
+def load_run(path, seed=None):
+    """Reads one scl result file (HDF5), or the run of `seed` in a run pack (`scl sweep
+    --pack`; also written 'dir/name-pack.h5#7'). Raises OSError if it cannot be opened, KeyError
+    for a seed the pack lacks, ValueError for a pack without a seed or a damaged packed run."""
+    from .pack import Pack, is_pack, split_seed
+
+    if seed is None:
+        path, seed = split_seed(path)
+    if seed is not None or is_pack(path):
+        if seed is None:
+            raise ValueError("%s is a run pack: give the seed (load_run(path, seed=N) or '%s#N')"
+                             % (path, path))
+        return Pack(path).run(seed)
     return Run(path)
 
 

@@ -36,7 +36,8 @@ _RUN_COLUMNS = ("name", "dt", "steps", "closed_loop_radius", "updates_accepted",
 def load_sweep(directory, runs=True):
     """summary.csv of `directory` (or the file itself) as a pandas DataFrame, one row per
     (seed, stage). With `runs`, each row is joined with its run file `<config>-seed<N>.h5` in the
-    same directory: `file`, `scl_version`, `complete`, and the stage attributes `stage_name`,
+    same directory (or its run in a run pack `<config>-pack.h5` there, `scl sweep --pack`; `file`
+    is then 'pack.h5#seed'): `file`, `scl_version`, `complete`, and the stage attributes `stage_name`,
     `dt`, `steps`, `closed_loop_radius`, `updates_accepted`, `updates_rejected`, `optimum_ok`,
     `diverged` (when summary.csv lacks it), `note`, `record_level` and `record_every` (what the
     file keeps; absent in files written before record levels); NaN where a file is missing (a sweep whose
@@ -53,6 +54,7 @@ def load_sweep(directory, runs=True):
         return df
     base = os.path.dirname(os.path.abspath(path))
     meta = []
+    missing = []
     for config, seed in df[["config", "seed"]].drop_duplicates().itertuples(index=False):
         name = str(config).replace("/", "_")
         candidates = [os.path.join(base, "%s-seed%d.h5" % (config, seed)),
@@ -63,6 +65,30 @@ def load_sweep(directory, runs=True):
             if rows is not None:  # this config's file (another config's may share the seed)
                 meta.extend(rows)
                 break
+        else:
+            missing.append((str(config), int(seed)))
+    if missing:  # runs packed by `scl sweep --pack`: each pack's images read once
+        import io
+
+        from .pack import Pack, is_pack
+
+        wanted = set(missing)
+        # "<config>-pack.h5" (in a subdirectory for a config name with '/'), or any pack here.
+        packs = [os.path.join(base, "%s-pack.h5" % c) for c in sorted({c for c, _ in missing})]
+        packs += sorted(glob.glob(os.path.join(base, "*-pack.h5")))
+        for file in dict.fromkeys(p for p in packs if os.path.isfile(p)):
+            if not is_pack(file):
+                continue
+            pack = Pack(file)
+            if not any((c, s) in wanted for c, s in ((pack.config_name, int(x)) for x in pack.seeds)):
+                continue
+            for seed, image in pack.images():
+                if (pack.config_name, seed) in wanted:
+                    rows = _stage_rows(io.BytesIO(image), pack.config_name, seed, _text, _scalar,
+                                       name="%s#%d" % (file, seed))
+                    if rows is not None:
+                        meta.extend(rows)
+                        wanted.discard((pack.config_name, seed))
     if not meta:
         return df
     m = pd.DataFrame(meta)
@@ -70,15 +96,16 @@ def load_sweep(directory, runs=True):
     return df.merge(m, on=["config", "seed", "stage"], how="left")
 
 
-def _stage_rows(file, config, seed, _text, _scalar):
-    """One dict per stage of `file`, or None if it is not readable or of another config."""
+def _stage_rows(file, config, seed, _text, _scalar, name=None):
+    """One dict per stage of `file` (a path or a file-like object, then called `name`), or None
+    if it is not readable or of another config."""
     import h5py
 
     try:
         with h5py.File(file, "r") as f:
             if _text(f.attrs.get("config_name", "")) not in ("", str(config)):
                 return None
-            common = {"config": config, "seed": seed, "file": file,
+            common = {"config": config, "seed": seed, "file": file if name is None else name,
                       "scl_version": _text(f.attrs.get("scl_version", "")),
                       "complete": _scalar(f.attrs.get("complete"))}
             rows = []

@@ -9,7 +9,7 @@ import traceback
 from . import html as H
 from scl_results.config import StageBounds, stage_bounds
 from .figures import RUN_FIGURES, stage_figures
-from scl_results.run import Run
+from scl_results.run import Run, load_run  # noqa: F401
 
 
 def default_out_dir(path):
@@ -130,7 +130,7 @@ def write_index(run, out, produced, prefix):
 def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
-        run = Run(args.result)
+        run = load_run(args.result)  # a file, or a packed run 'name-pack.h5#seed'
     except Exception as e:  # noqa: BLE001
         print("scripts/plot: cannot read %s: %s" % (args.result, e), file=sys.stderr)
         return 2

@@ -72,7 +72,18 @@ def stage_names_near(csv_path):
     try:
         import h5py
 
-        with h5py.File(files[0], "r") as f:
+        from scl_results.pack import Pack, is_pack
+
+        # A result file, or the first run of a run pack (scl sweep --pack).
+        single = [f for f in files if not f.endswith("-pack.h5")]
+        if single:
+            handle = h5py.File(single[0], "r")
+        elif is_pack(files[0]) and len(Pack(files[0])) > 0:
+            pack = Pack(files[0])
+            handle = pack.open(int(pack.seeds[0]))
+        else:
+            return {}
+        with handle as f:
             out = {}
             for k in f.get("stages", {}).keys():
                 if k.isdigit():

@@ -13,6 +13,7 @@
 #include <functional>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <set>
 #include <sstream>
 #include <string>
@@ -415,4 +416,96 @@ TEST_CASE("a full disk (a full tmpfs) is an error, not a crash", "[apps][faults]
     CHECK_FALSE(fs::exists(disk / "r.h5"));
     CHECK_FALSE(has_temporary(disk));
   }
+}
+
+namespace {
+
+/// summary.csv without its wall_seconds column (which differs from run to run).
+std::string summary_without_wall(const fs::path& csv) {
+  std::ifstream in(csv);
+  std::string out, line;
+  while (std::getline(in, line)) {
+    std::vector<std::string> cells;
+    std::stringstream ss(line);
+    for (std::string c; std::getline(ss, c, ',');) cells.push_back(c);
+    if (cells.size() > 6) cells.erase(cells.begin() + 6);  // seed,stage,...,tracking_rmse,wall_seconds
+    for (std::size_t i = 0; i < cells.size(); ++i) out += (i ? "," : "") + cells[i];
+    out += "\n";
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("kill -9 at random points of a packed sweep, then --resume: the summary equals an uninterrupted sweep's",
+          "[apps][faults]") {
+  const auto dir = temp_dir("kill9-pack");
+  const auto reference = dir / "reference", killed = dir / "killed";
+  const std::vector<std::string> base = {"sweep", kSource + "/configs/msd/one_mass.yaml", "-q", "--runs", "600",
+                                         "--jobs", "2", "--pack"};
+  auto ref_args = base;
+  ref_args.insert(ref_args.end(), {"--out", reference.string()});
+  REQUIRE(spawn(ref_args, dir / "reference-log") == 0);
+  auto args = base;
+  args.insert(args.end(), {"--out", killed.string(), "--resume"});
+  // Kill points spread over the sweep (~1.5 s on 2 cores), drawn from a fixed seed: inside runs,
+  // inside batch writes, inside --resume's checks of the packed runs.
+  std::mt19937 rng(20261221);
+  std::uniform_int_distribution<int> delay_ms(30, 1300);
+  const auto pack = killed / "one_mass-pack.h5";
+  int kills = 0;
+  for (int k = 0; k < 8; ++k) {
+    const int ms = delay_ms(rng);
+    const int code = run_and_signal(args, SIGKILL, std::chrono::milliseconds(ms), dir / "killed-log");
+    INFO("kill " << k << " after " << ms << " ms: exit " << code);
+    if (code == 128 + SIGKILL) ++kills;
+    // Whatever the point, the pack on disk is one a writer finished: readable and undamaged.
+    if (fs::exists(pack)) CHECK(spawn({"unpack", pack.string(), "--verify"}, dir / "verify-log") == 0);
+    // A killed sweep leaves no summary.csv for merge to take... unless a previous one finished.
+  }
+  CHECK(kills >= 4);  // most points fall inside the sweep
+  REQUIRE(spawn(args, dir / "final-log") == 0);
+  INFO(read(dir / "final-log"));
+  CHECK(summary_without_wall(killed / "summary.csv") == summary_without_wall(reference / "summary.csv"));
+  // The directory is the pack and summary.csv: every run packed, no file or temporary left.
+  CHECK(entries(killed) == std::set<std::string>{"one_mass-pack.h5", "summary.csv"});
+  CHECK(spawn({"unpack", pack.string(), "--verify"}, dir / "verify-log") == 0);
+  CHECK(h5attr(pack, "f.attrs['runs'] == 600 and list(f['seed'][...]) == list(range(1, 601))") == 0);
+  // merge takes it, verifying every packed run.
+  CHECK(spawn({"merge", killed.string(), "--out", (dir / "merged").string()}, dir / "merge-log") == 0);
+  CHECK(read(dir / "merge-log").find("600 result files verified (600 of them packed)") != std::string::npos);
+}
+
+TEST_CASE("a packed run damaged on disk is found by merge, unpack --verify and --resume", "[apps][faults]") {
+  const auto dir = temp_dir("pack-damage");
+  const auto sweep = dir / "sweep";
+  const std::vector<std::string> args = {"sweep", kSource + "/configs/msd/one_mass.yaml", "-q", "--runs", "5",
+                                         "--jobs", "1", "--pack", "--out", sweep.string()};
+  REQUIRE(spawn(args, dir / "log") == 0);
+  const auto pack = sweep / "one_mass-pack.h5";
+  // Flip a byte near the end of the file: inside the last run's stored bytes (`images` is the
+  // last dataset written, contiguous).
+  {
+    std::fstream f(pack, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekg(-200, std::ios::end);
+    char c = 0;
+    f.get(c);
+    f.seekp(-200, std::ios::end);
+    f.put(static_cast<char>(c ^ 0x5a));
+  }
+  CHECK(spawn({"unpack", pack.string(), "--verify"}, dir / "verify-log") != 0);
+  CHECK(read(dir / "verify-log").find("sha256 mismatch") != std::string::npos);
+  CHECK(spawn({"merge", sweep.string(), "--out", (dir / "merged").string()}, dir / "merge-log") != 0);
+  CHECK(read(dir / "merge-log").find("sha256 mismatch") != std::string::npos);
+  CHECK_FALSE(fs::exists(dir / "merged" / "summary.csv"));
+  // --resume leaves the damaged run out and reruns it.
+  auto resume = args;
+  resume.erase(resume.begin() + 2);  // not -q: the log names what it does
+  resume.push_back("--resume");
+  CHECK(spawn(resume, dir / "resume-log") == 0);
+  INFO(read(dir / "resume-log"));
+  CHECK(read(dir / "resume-log").find("left out of the pack (rerun)") != std::string::npos);
+  CHECK(read(dir / "resume-log").find("5 runs (4 resumed, 0 failed)") != std::string::npos);
+  CHECK(spawn({"unpack", pack.string(), "--verify"}, dir / "verify-log") == 0);
+  CHECK(spawn({"merge", sweep.string(), "--out", (dir / "merged").string()}, dir / "merge-log") == 0);
 }

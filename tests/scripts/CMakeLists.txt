@@ -58,4 +58,9 @@ if(NOT SCL_SANITIZE)
   add_test(NAME record_levels COMMAND ${PROJECT_SOURCE_DIR}/scripts/record-levels-check
            --scl $<TARGET_FILE:scl> --jobs 2)
   set_tests_properties(record_levels PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+  # Run packs (scripts/pack-check): every config under configs/, seeds 1-2 swept with and without
+  # --pack; each packed run equals its single file (scripts/h5compare), unpack --verify passes,
+  # load_sweep joins the same rows. About 20 s on 2 cores.
+  add_test(NAME pack_check COMMAND ${PROJECT_SOURCE_DIR}/scripts/pack-check --scl $<TARGET_FILE:scl> --jobs 2)
+  set_tests_properties(pack_check PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
 endif()
