@@ -262,6 +262,69 @@ class LoadSweep(unittest.TestCase):
         self.assertTrue(all(math.isnan(v) for v in sr.wilson(0, 0)))
 
 
+class RunPacks(unittest.TestCase):
+    """Run packs (scl sweep --pack, issue 25): load_run of a packed run equals the single file's
+    run, load_sweep joins packed runs like files, damage is refused."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.mkdtemp(prefix="scl_results_pack.")
+        cls.single = os.path.join(cls.tmp, "single")
+        cls.packed = os.path.join(cls.tmp, "packed")
+        scl("sweep", CURRICULUM, "--runs", "3", "--jobs", "2", *SHORT, "--record", "full",
+            "--out", cls.single)
+        scl("sweep", CURRICULUM, "--runs", "3", "--jobs", "2", *SHORT, "--record", "full",
+            "--pack", "--out", cls.packed)
+        cls.pack = os.path.join(cls.packed, "curriculum-pack.h5")
+
+    @classmethod
+    def tearDownClass(cls):
+        shutil.rmtree(cls.tmp, ignore_errors=True)
+
+    def test_packed_run_equals_single_file(self):
+        self.assertEqual(sorted(os.listdir(self.packed)), ["curriculum-pack.h5", "summary.csv"])
+        self.assertTrue(sr.is_pack(self.pack))
+        self.assertFalse(sr.is_pack(os.path.join(self.single, "curriculum-seed1.h5")))
+        pack = sr.open_pack(self.pack)
+        self.assertEqual([int(s) for s in pack.seeds], [1, 2, 3])
+        for seed in (1, 2, 3):
+            a = sr.load_run(self.pack, seed=seed)
+            b = sr.load_run(os.path.join(self.single, "curriculum-seed%d.h5" % seed))
+            self.assertEqual(a.seed, seed)
+            self.assertEqual(len(a), len(b))
+            for sa, sb in zip(a.stages, b.stages):
+                np.testing.assert_array_equal(sa.states.to_numpy(), sb.states.to_numpy())
+                np.testing.assert_array_equal(sa.kernel["gain_error"].to_numpy(),
+                                              sb.kernel["gain_error"].to_numpy())
+            self.assertEqual(str(sr.load_run(self.pack + "#%d" % seed).path), self.pack + "#%d" % seed)
+        with self.assertRaises(ValueError):
+            sr.load_run(self.pack)  # a pack needs a seed
+        with self.assertRaises(KeyError):
+            sr.load_run(self.pack, seed=9)
+
+    def test_load_sweep_joins_packed_runs(self):
+        a, b = sr.load_sweep(self.single), sr.load_sweep(self.packed)
+        self.assertEqual(list(a.columns), list(b.columns))
+        cols = [c for c in a.columns if c not in ("file", "wall_seconds")]
+        pd.testing.assert_frame_equal(a[cols], b[cols])
+        self.assertTrue(all(f.startswith(self.pack + "#") for f in b["file"]))
+
+    def test_damaged_bytes_are_refused(self):
+        damaged = os.path.join(self.tmp, "damaged-pack.h5")
+        shutil.copy(self.pack, damaged)
+        pack = sr.open_pack(damaged)
+        with h5py.File(damaged, "r") as f:
+            at = int(f["images"].id.get_offset()) + int(f["offset"][1]) + 5  # inside seed 2's bytes
+        with open(damaged, "r+b") as f:
+            f.seek(at)
+            c = f.read(1)
+            f.seek(at)
+            f.write(bytes([c[0] ^ 0xFF]))
+        with self.assertRaises(ValueError):
+            pack.image(2)
+        self.assertEqual(len(pack.image(1)), int(pack._image_size[0]))
+
+
 class CertifiedShare(unittest.TestCase):
     """sr.certified_share against `scl stats` on a short SHERPA sweep."""
 
