@@ -454,11 +454,11 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
 
   // summary.csv: complete or absent, like every result file.
   const auto summary = dir / "summary.csv";
-  int failures = 0;
+  int failures = 0, not_run = 0;  // not run: the sweep was interrupted (or a pack failed) first
   std::vector<io::SummaryRow> table;
   for (const auto& row : rows) {
     if (!row.ok) {
-      ++failures;
+      ++(row.error.empty() ? not_run : failures);
       continue;
     }
     table.insert(table.end(), row.stages.begin(), row.stages.end());
@@ -472,8 +472,10 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
       stab += row.stages.back().stabilising ? 1 : 0;
     }
   if (!globals.quiet)
-    eprint("scl sweep: {} runs ({} resumed, {} failed), stabilising after the last stage: {}/{}; wrote {}{}\n",
-           count, resumed.load(), failures, stab, complete, summary.string(),
+    eprint("scl sweep: {} runs ({} resumed, {} failed{}), stabilising after the last stage: {}/{}; wrote {}{}\n",
+           count, resumed.load(), failures,
+           not_run > 0 ? fmt::format(", {} not run: interrupted (--resume runs them)", not_run) : std::string(), stab,
+           complete, summary.string(),
            packer && !pack_failed.load()
                ? fmt::format(" and {} ({} runs)", ShardPack::pack_path(dir, base.name).string(), packer->packed())
                : std::string());
