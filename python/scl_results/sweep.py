@@ -3,6 +3,7 @@
 import glob
 import math
 import os
+import re
 
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 
@@ -55,11 +56,21 @@ def load_sweep(directory, runs=True):
     base = os.path.dirname(os.path.abspath(path))
     meta = []
     missing = []
+    # The directory listed once (not a glob per seed: 10^5 seeds of a merged campaign).
+    by_seed = {}
+    try:
+        names = sorted(os.listdir(base))
+    except OSError:
+        names = []
+    for n in names:
+        m = re.search(r"-seed(\d+)\.h5$", n)
+        if m:
+            by_seed.setdefault(int(m.group(1)), []).append(os.path.join(base, n))
     for config, seed in df[["config", "seed"]].drop_duplicates().itertuples(index=False):
         name = str(config).replace("/", "_")
         candidates = [os.path.join(base, "%s-seed%d.h5" % (config, seed)),
                       os.path.join(base, "%s-seed%d.h5" % (name, seed))]
-        candidates += sorted(glob.glob(os.path.join(base, "*-seed%d.h5" % seed)))
+        candidates += by_seed.get(int(seed), [])
         for file in dict.fromkeys(c for c in candidates if os.path.isfile(c)):
             rows = _stage_rows(file, config, seed, _text, _scalar)
             if rows is not None:  # this config's file (another config's may share the seed)
