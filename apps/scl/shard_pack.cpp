@@ -12,6 +12,8 @@ namespace scl::app {
 namespace {
 
 constexpr std::size_t kMinBatch = 64;
+/// At most this many runs wait as loose files (a cluster's inode quota counts them).
+constexpr std::size_t kMaxBatch = 1024;
 constexpr std::uint64_t kMaxBatchBytes = std::uint64_t{256} << 20;
 
 }  // namespace
@@ -63,7 +65,8 @@ void ShardPack::add(std::uint64_t seed, const std::filesystem::path& file) {
   batch_.push_back(std::move(run));
   batch_files_.push_back(file);
   const std::size_t packed = pack_ ? pack_->entries().size() : 0;
-  if (batch_.size() >= std::max(kMinBatch, packed / 2) || batch_bytes_ >= kMaxBatchBytes) write_batch();
+  if (batch_.size() >= std::max(kMinBatch, std::min(packed / 2, kMaxBatch)) || batch_bytes_ >= kMaxBatchBytes)
+    write_batch();
 }
 
 void ShardPack::finish() {

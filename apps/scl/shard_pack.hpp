@@ -7,9 +7,10 @@
 // pack (the old one's runs and the batch) is written beside the old one and renamed over it, and
 // only then are the batch's files removed. So at every instant each finished run is in the pack
 // or in its own file (or, between the rename and the removal, both — the same bytes), and the
-// pack is one some writer finished. A batch is written when it holds max(64, packed / 2) runs or
-// 256 MiB (so each run is copied about three times over the sweep) and at the end of the sweep,
-// also an interrupted one.
+// pack is one some writer finished. A batch is written when it holds max(64, min(packed / 2,
+// 1024)) runs or 256 MiB, and at the end of the sweep, also an interrupted one: up to 2048 runs
+// each is copied about three times over the sweep, beyond that the pack is rewritten every 1024
+// runs, and at most ~1024 runs wait as loose files.
 #include <cstdint>
 #include <filesystem>
 #include <memory>
