@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <fstream>
 
 #include "common.hpp"
 #include "common/error.hpp"
@@ -54,7 +55,12 @@ bool ShardPack::extract(std::uint64_t seed, const std::string& out) const {
   const io::PackEntry* e = pack_->find(seed);
   if (e == nullptr || damaged_.count(static_cast<std::size_t>(e - pack_->entries().data())) > 0) return false;
   const std::vector<unsigned char> image = pack_->image(*e);
-  io::write_result_image(out, image);
+  // Straight to `out` (itself a temporary, "<name>.h5.tmp.<pid>", which --resume removes if a
+  // kill -9 leaves it): no second temporary that a kill could leave under another name.
+  std::ofstream f(out, std::ios::binary | std::ios::trunc);
+  f.write(reinterpret_cast<const char*>(image.data()), static_cast<std::streamsize>(image.size()));
+  f.close();
+  if (!f) throw RunError(out + ": cannot write the unpacked run");
   return true;
 }
 

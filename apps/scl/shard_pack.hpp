@@ -34,7 +34,7 @@ class ShardPack {
 
   static std::filesystem::path pack_path(const std::filesystem::path& dir, const std::string& config_name);
 
-  /// Writes the packed run of `seed` to `out` (atomically) for checking, if the pack holds an
+  /// Writes the packed run of `seed` to the temporary `out` for checking, if the pack holds an
   /// undamaged one; false if it holds none. @throws RunError when it cannot be read.
   bool extract(std::uint64_t seed, const std::string& out) const;
 
