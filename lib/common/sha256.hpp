@@ -34,6 +34,7 @@ class Sha256 {
   explicit Sha256(Path path) : portable_(path == Path::portable) {}
 
   void update(const void* data, std::size_t size) {
+    if (size == 0) return;  // `data` may then be null (an empty vector's data()), memcpy's UB
     const auto* p = static_cast<const unsigned char*>(data);
     bits_ += static_cast<std::uint64_t>(size) * 8;
     if (fill_ > 0) {  // complete the buffered partial block first
