@@ -9,10 +9,12 @@
 #include <algorithm>
 #include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <initializer_list>
 #include <limits>
 #include <map>
+#include <optional>
 #include <system_error>
 
 #include "agent/q_learner.hpp"  // UpdateStatus, for kernel/status's legend (header only)
@@ -838,9 +840,13 @@ class StreamedDataset {
   StreamedDataset(const StreamedDataset&) = delete;
   StreamedDataset& operator=(const StreamedDataset&) = delete;
 
+  /// `fill`: an integer series' usual value (e.g. -1 for safety/mode without a filter). The
+  /// dataset's fill value is set to it and a block of nothing else is not written: its chunk
+  /// stays unallocated, which every reader (libhdf5) reads as the fill value. Same values, same
+  /// digest, no bytes and no filter pass for the series a stage does not use.
   void create(const Group& parent, const std::string& name, hid_t file_type, hid_t mem_type,
               std::initializer_list<hsize_t> row, hsize_t chunk_rows, hsize_t expected_rows,
-              bool compress, int level) {
+              bool compress, int level, std::optional<std::int32_t> fill = std::nullopt) {
     parent_ = &parent;
     name_ = name;
     path_ = parent.child(name);
@@ -872,6 +878,17 @@ class StreamedDataset {
       check(H5Pset_shuffle(dcpl.get()), path_ + ": set shuffle filter");
       check(H5Pset_deflate(dcpl.get(), static_cast<unsigned>(level)), path_ + ": set deflate filter");
     }
+    fill_bytes_ = 0;
+    if (fill) {
+      const std::size_t size = H5Tget_size(mem_type);
+      if (H5Tget_class(mem_type) != H5T_INTEGER || (size != 1 && size != 4) || row_elems_ != 1)
+        detail::fail(path_ + ": a fill value is for one-column int8 or int32 series");
+      check(H5Pset_fill_value(dcpl.get(), H5T_NATIVE_INT32, &*fill), path_ + ": set fill value");
+      const auto v8 = static_cast<std::int8_t>(*fill);
+      const std::int32_t v32 = *fill;
+      std::memcpy(fill_pattern_, size == 1 ? static_cast<const void*>(&v8) : static_cast<const void*>(&v32), size);
+      fill_bytes_ = size;
+    }
     // No chunk cache: every block is written as whole chunks (stream_block_rows), straight to the
     // file; the cache would only hold memory.
     Handle dapl = checked(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose, path_ + ": create access property list");
@@ -898,6 +915,7 @@ class StreamedDataset {
     const hid_t file_space = H5Dget_space(set_.get());
     if (file_space < 0) detail::fail(path_ + ": dataspace");
     const Handle file_space_handle(file_space, H5Sclose);
+    if (all_fill(data, rows)) return;  // the chunk stays unallocated: it reads as the fill value
     if (H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start, nullptr, count, nullptr) < 0)
       detail::fail(path_ + ": select rows");
     const hid_t mem_space = H5Screate_simple(rank_, count, nullptr);
@@ -926,6 +944,15 @@ class StreamedDataset {
   }
 
  private:
+  /// True if the block is the fill value throughout (a dataset with a fill value only).
+  bool all_fill(const void* data, hsize_t rows) const {
+    if (fill_bytes_ == 0) return false;
+    const auto* p = static_cast<const unsigned char*>(data);
+    for (hsize_t i = 0; i < rows; ++i, p += fill_bytes_)
+      if (std::memcmp(p, fill_pattern_, fill_bytes_) != 0) return false;
+    return true;
+  }
+
   void put(std::uint64_t v) {
     unsigned char le[8];
     for (int i = 0; i < 8; ++i) le[i] = static_cast<unsigned char>(v >> (8 * i));
@@ -967,6 +994,8 @@ class StreamedDataset {
   int rank_{1};
   hsize_t dims_[H5S_MAX_RANK] = {};
   hsize_t row_elems_{0}, row_bytes_{0}, expected_{0};
+  unsigned char fill_pattern_[4] = {};
+  std::size_t fill_bytes_{0};  ///< 0: no fill value
   Sha256 sha_;
   Handle set_;
 };
@@ -1065,7 +1094,7 @@ class ResultStream::Impl {
       const auto cols = [](const experiment::RowMatrix& m) { return static_cast<hsize_t>(m.cols()); };
       const Group& g = st.group;
       st.t.create(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {}, chunk, N, f, level);
-      st.episode.create(g, "episode", H5T_STD_I32LE, H5T_NATIVE_INT, {}, chunk, N, i, level);
+      st.episode.create(g, "episode", H5T_STD_I32LE, H5T_NATIVE_INT32, {}, chunk, N, i, level, 0);
       st.x.create(g, "x", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {cols(head.x)}, chunk, N, f, level);
       st.x_meas.create(g, "x_meas", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {cols(head.x_meas)}, chunk, N, f, level);
       st.r.create(g, "r", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {cols(head.r)}, chunk, N, f, level);
@@ -1073,17 +1102,19 @@ class ResultStream::Impl {
       st.u_agent.create(g, "u_agent", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {cols(head.u_agent)}, chunk, N, f, level);
       st.cost.create(g, "cost", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {}, chunk, N, f, level);
       const Group& s = st.safety;
-      st.mode.create(s, "mode", H5T_STD_I8LE, H5T_NATIVE_INT8, {}, chunk, N, i, level);
+      // The filter's series: a stage without a filter writes none of their chunks (the values
+      // Recorder gives them then: mode -1, backup_index -1, the others 0).
+      st.mode.create(s, "mode", H5T_STD_I8LE, H5T_NATIVE_INT8, {}, chunk, N, i, level, -1);
       // As write_safety_series: the SSS has a column per restricted state (0 when the record has
       // no SSS columns of that count).
       const auto r = static_cast<hsize_t>(head.restricted_names.size());
       const hsize_t sss = cols(head.sss_lower) == r ? r : 0;
       st.sss_lower.create(s, "sss_lower", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {sss}, chunk, N, f, level);
       st.sss_upper.create(s, "sss_upper", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {sss}, chunk, N, f, level);
-      st.backup_steps_left.create(s, "backup_steps_left", H5T_STD_I32LE, H5T_NATIVE_INT32, {}, chunk, N, i, level);
-      st.candidates_tried.create(s, "candidates_tried", H5T_STD_I32LE, H5T_NATIVE_INT32, {}, chunk, N, i, level);
-      st.backup_index.create(s, "backup_index", H5T_STD_I32LE, H5T_NATIVE_INT32, {}, chunk, N, i, level);
-      st.backup_source.create(s, "backup_source", H5T_STD_I8LE, H5T_NATIVE_INT8, {}, chunk, N, i, level);
+      st.backup_steps_left.create(s, "backup_steps_left", H5T_STD_I32LE, H5T_NATIVE_INT32, {}, chunk, N, i, level, 0);
+      st.candidates_tried.create(s, "candidates_tried", H5T_STD_I32LE, H5T_NATIVE_INT32, {}, chunk, N, i, level, 0);
+      st.backup_index.create(s, "backup_index", H5T_STD_I32LE, H5T_NATIVE_INT32, {}, chunk, N, i, level, -1);
+      st.backup_source.create(s, "backup_source", H5T_STD_I8LE, H5T_NATIVE_INT8, {}, chunk, N, i, level, 0);
       const auto S = static_cast<hsize_t>(expect.sysid_rows);
       const auto sysid_chunk =
           static_cast<hsize_t>(experiment::stream_block_rows(expect.sysid_rows, experiment::kStreamBlockRows));

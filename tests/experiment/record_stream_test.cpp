@@ -128,7 +128,21 @@ TEST_CASE("a streamed run writes the in-memory record's file, over several block
   for (const RecordSpec& r : {level(RecordLevel::kFull), level(RecordLevel::kDecimated, 3),
                               level(RecordLevel::kSummary)}) {
     INFO(to_string(r.level));
-    check_streamed_equals_in_memory(one_mass_run(400, r), temp_dir(std::string("blocks-") + to_string(r.level)));
+    const fs::path dir = temp_dir(std::string("blocks-") + to_string(r.level));
+    check_streamed_equals_in_memory(one_mass_run(400, r), dir);
+    if (r.level != RecordLevel::kFull) continue;
+    // No safety filter: its integer series are their fill values throughout, and not one of their
+    // chunks is written (the values above were read back equal all the same).
+    const std::string cmd =
+        "/usr/bin/python3 -c 'import h5py' 2>/dev/null || exit 77; /usr/bin/python3 -c \"import h5py, sys; "
+        "f = h5py.File('" + (dir / "streamed.h5").string() + "', 'r'); g = f['stages/0/safety']; "
+        "sys.exit(0 if all(g[n].id.get_storage_size() == 0 and g[n].shape == (40000,) for n in "
+        "('mode', 'backup_steps_left', 'candidates_tried', 'backup_index', 'backup_source')) "
+        "and (g['mode'][...] == -1).all() and f['stages/0/x'].id.get_storage_size() > 0 else 1)\"";
+    const int status = std::system(cmd.c_str());
+    const int code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    if (code == 77) WARN("storage check skipped: no h5py for /usr/bin/python3");
+    else CHECK(code == 0);
   }
 }
 
