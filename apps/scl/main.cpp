@@ -6,6 +6,9 @@
 
 #include <CLI/CLI.hpp>
 #include <csignal>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 
 #include "commands.hpp"
 #include "common.hpp"
@@ -16,6 +19,16 @@ int main(int argc, char** argv) {
   // A file size limit (ulimit -f) makes write(2) fail with EFBIG, reported like a full disk,
   // instead of killing the process with SIGXFSZ.
   std::signal(SIGXFSZ, SIG_IGN);
+#if defined(__GLIBC__)
+  // A stage's buffers (its series, blocks of up to 16 384 rows, the learner's statistics) are
+  // larger than glibc's mmap threshold, so by default each is mmap'd fresh and unmapped when freed:
+  // every stage, and every run of a sweep, faults its pages in again and zeroes them. Served from
+  // the heap and kept there when freed, they are reused. The peak stays the largest working set
+  // (freed memory is reused, not added). Measured in-process (scl bench): msd/curriculum 1.7x,
+  // msd/flat_online 1.25x faster; docs/commands.md.
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
+#endif
   CLI::App app{"scl: safe curriculum learning of tracking controllers for unknown linear systems.\n"
                "Without a subcommand, runs the default experiment."};
   app.set_version_flag("--version", std::string("scl ") + scl::kVersion);
