@@ -6,6 +6,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "sysid/small_product.hpp"
+
 namespace scl::sysid {
 namespace {
 
@@ -231,29 +233,29 @@ bool InstrumentalIdentifier::solve_plant() {
   if (!(rcond_zz_ >= options_.min_rcond)) return false;
   for (Eigen::Index j = 0; j < l_; ++j) ones_(j) = dz_(j) > 0.0 ? 1.0 / dz_(j) : 0.0;
   xs_.noalias() = ones_.asDiagonal() * s0_.block(0, l_, l_, q_ + n_);
-  x_.noalias() = tz_inv_.transpose() * xs_;
+  detail::assign_product(x_, tz_inv_.transpose(), xs_);
   const auto X = x_.leftCols(q_);
-  minv_.noalias() = X.transpose() * X;  // M, factored below
+  detail::assign_product(minv_, X.transpose(), X);  // M, factored below
   if (!equilibrated_cholesky(minv_, false, dm_, tm_, nullptr)) return false;
   rcond_m_ = inverse_rcond(tm_, tm_inv_);
   if (!(rcond_m_ >= options_.min_rcond)) return false;
   // M⁻¹ = Dm⁻¹ Tm⁻¹ Tm⁻ᵀ Dm⁻¹; H = M⁻¹ Xᵀ Tz⁻ᵀ Dz⁻¹.
-  minv_.noalias() = tm_inv_ * tm_inv_.transpose();
+  detail::assign_product(minv_, tm_inv_, tm_inv_.transpose());
   for (Eigen::Index j = 0; j < q_; ++j) {
     minv_.row(j) /= dm_(j);
     minv_.col(j) /= dm_(j);
   }
-  hz_.noalias() = X.transpose() * tz_inv_.transpose();
-  work_.noalias() = minv_ * hz_;
+  detail::assign_product(hz_, X.transpose(), tz_inv_.transpose());
+  detail::assign_product(work_, minv_, hz_);
   h_.noalias() = work_ * ones_.asDiagonal();
-  theta_new_.noalias() = h_ * s0_.block(0, l_ + q_, l_, n_);  // q × n: Θᵀ
+  detail::assign_product(theta_new_, h_, s0_.block(0, l_ + q_, l_, n_));  // q × n: Θᵀ
   if (!theta_new_.allFinite()) return false;
 
   // Residuals ε = c w, c = [−Θ I], w = [φ; y₊]: lag-1 autocovariance Γ₁ = c Σ w_k w_{k−1}ᵀ cᵀ.
   c_.leftCols(q_) = -theta_new_.transpose();
   c_.rightCols(n_).setIdentity();
-  cw_.noalias() = c_ * s1_.bottomRightCorner(q_ + n_, q_ + n_);
-  g1_.noalias() = cw_ * c_.transpose();
+  detail::assign_product(cw_, c_, s1_.bottomRightCorner(q_ + n_, q_ + n_));
+  detail::assign_product(g1_, cw_, c_.transpose());
   const double dof1 = std::max(1.0, pairs_ - static_cast<double>(q_));
   // Γ₁ = −A Σ_v, Σ_v = diag(s): s_j by least squares on column j.
   for (Eigen::Index j = 0; j < n_; ++j) {
@@ -264,11 +266,11 @@ bool InstrumentalIdentifier::solve_plant() {
   }
   if (!noise_new_.allFinite()) return false;
   // diag(H P Hᵀ) for P = Σ z_{k−1}z_{k−1}ᵀ, Σ z_k z_{k−1}ᵀ, Σ z_k z_kᵀ over consecutive pairs.
-  work_.noalias() = h_ * p00_;
+  detail::assign_product(work_, h_, p00_);
   for (Eigen::Index j = 0; j < q_; ++j) d00_(j) = work_.row(j).dot(h_.row(j));
-  work_.noalias() = h_ * s1_.topLeftCorner(l_, l_);
+  detail::assign_product(work_, h_, s1_.topLeftCorner(l_, l_));
   for (Eigen::Index j = 0; j < q_; ++j) d10_(j) = work_.row(j).dot(h_.row(j));
-  work_.noalias() = h_ * p11_;
+  detail::assign_product(work_, h_, p11_);
   for (Eigen::Index j = 0; j < q_; ++j) d11_(j) = work_.row(j).dot(h_.row(j));
 
   // (3), output i = row i of [A B].

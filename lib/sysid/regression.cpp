@@ -188,15 +188,20 @@ bool Regression::solve(double count, double min_rcond) {
 }
 
 void upper_triangular_inverse(const Eigen::MatrixXd& T, Eigen::MatrixXd& Tinv) {
+  // Row by row from the bottom: Tinv(i, j) = −(Σ_{l=i+1..j} T(i, l) Tinv(l, j)) / T(i, i), each
+  // sum from 0 in increasing l (accumulated in place in Tinv(i, j), zero until then), the same
+  // operations as column-by-column back substitution; a row's divisions are independent of each
+  // other (no chain of dependent divisions down a column).
   const Eigen::Index q = T.rows();
   Tinv.setZero();
-  for (Eigen::Index j = 0; j < q; ++j) {
-    Tinv(j, j) = 1.0 / T(j, j);
-    for (Eigen::Index i = j - 1; i >= 0; --i) {
-      double sum = 0.0;
-      for (Eigen::Index l = i + 1; l <= j; ++l) sum += T(i, l) * Tinv(l, j);
-      Tinv(i, j) = -sum / T(i, i);
+  for (Eigen::Index i = q - 1; i >= 0; --i) {
+    const double tii = T(i, i);
+    Tinv(i, i) = 1.0 / tii;
+    for (Eigen::Index l = i + 1; l < q; ++l) {
+      const double til = T(i, l);
+      for (Eigen::Index j = l; j < q; ++j) Tinv(i, j) += til * Tinv(l, j);
     }
+    for (Eigen::Index j = i + 1; j < q; ++j) Tinv(i, j) = -Tinv(i, j) / tii;
   }
 }
 

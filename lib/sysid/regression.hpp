@@ -78,8 +78,8 @@ class Regression {
   double rcond_{0.0};
 };
 
-/// Tinv = T⁻¹ for upper-triangular T (q×q, nonzero diagonal) by back substitution, column by
-/// column; Tinv must be q×q. Does not allocate.
+/// Tinv = T⁻¹ for upper-triangular T (q×q, nonzero diagonal) by back substitution (bitwise the
+/// column-by-column order, computed row by row); Tinv must be q×q. Does not allocate.
 void upper_triangular_inverse(const Eigen::MatrixXd& T, Eigen::MatrixXd& Tinv);
 
 }  // namespace scl::sysid::detail
