@@ -84,6 +84,17 @@ double inverse_rcond(const Eigen::MatrixXd& T, Eigen::MatrixXd& Tinv) {
   return 1.0 / (kappa * kappa);
 }
 
+// dst += a bᵀ (a of dst.rows(), b of dst.cols() entries): each entry dst(i, j) + b_j a_i, as
+// Eigen's column-by-column outer product computes it, without its evaluator set-up per call.
+void add_outer(Eigen::Ref<Eigen::MatrixXd> dst, const double* a, const double* b) {
+  const Eigen::Index rows = dst.rows();
+  for (Eigen::Index j = 0; j < dst.cols(); ++j) {
+    const double bj = b[j];
+    double* col = dst.col(j).data();
+    for (Eigen::Index i = 0; i < rows; ++i) col[i] += bj * a[i];
+  }
+}
+
 }  // namespace
 
 InstrumentalIdentifier::InstrumentalIdentifier(const IdentifierOptions& options, Eigen::Index n,
@@ -196,14 +207,14 @@ bool InstrumentalIdentifier::observe(const Eigen::Ref<const Eigen::VectorXd>& x,
     // Only the blocks the solve reads, each entry the same product added as in the full outer
     // products: the first l rows of Σ s sᵀ (S_zz, S_zφ, S_zy) and, of Σ s_k s_{k−1}ᵀ, the
     // instruments' block and the [φ; y₊] block.
-    s0_.topRows(l_).noalias() += s_.head(l_) * s_.transpose();
+    add_outer(s0_.topRows(l_), s_.data(), s_.data());  // += s_.head(l) sᵀ
     count_ += 1.0;
     if (have_s_prev_) {
-      s1_.topLeftCorner(l_, l_).noalias() += s_.head(l_) * s_prev_.head(l_).transpose();
-      s1_.bottomRightCorner(q_ + n_, q_ + n_).noalias() +=
-          s_.tail(q_ + n_) * s_prev_.tail(q_ + n_).transpose();
-      p00_.noalias() += s_prev_.head(l_) * s_prev_.head(l_).transpose();
-      p11_.noalias() += s_.head(l_) * s_.head(l_).transpose();
+      // s_.tail(q + n) and s_prev_.tail(q + n) start at index l.
+      add_outer(s1_.topLeftCorner(l_, l_), s_.data(), s_prev_.data());
+      add_outer(s1_.bottomRightCorner(q_ + n_, q_ + n_), s_.data() + l_, s_prev_.data() + l_);
+      add_outer(p00_, s_prev_.data(), s_prev_.data());
+      add_outer(p11_, s_.data(), s_.data());
       pairs_ += 1.0;
     }
     s_prev_ = s_;
