@@ -131,19 +131,51 @@ void Propagator::set_model(const IntervalModel& model) {
   expect_values("Tr", model.Tr, true);
   expect_values("Bc", model.Bc, false);
   expect_values("Br", model.Br, true);
-  model_.Tc = model.Tc;
-  model_.Tr = model.Tr;
-  model_.Bc = model.Bc;
-  model_.Br = model.Br;
-  // The inflated coefficients of proof step 4 (header comment); A1, A2 for L = ∅.
-  absTc_ = model_.Tc.cwiseAbs();
-  absBc_ = model_.Bc.cwiseAbs();
-  phiTr_ = rc_.phi * model_.Tr;
-  A1_0_ = rc_.phi * absTc_;
-  A2_0_ = phiTr_ + rc_.psi * absTc_;
-  A3_ = rc_.phi * absBc_;
-  A4_ = rc_.phi * model_.Br;
-  A5_ = rc_.psi * absBc_;
+  // The model and the inflated coefficients of proof step 4 (header comment; A1, A2 for L = ∅)
+  // in one pass per shape, entry by entry the same operations as the matrix expressions
+  //   absTc = |Tc|, phiTr = φ Tr, A1_0 = φ absTc, A2_0 = phiTr + ψ absTc,
+  //   absBc = |Bc|, A3 = φ absBc, A4 = φ Br, A5 = ψ absBc.
+  const double phi = rc_.phi, psi = rc_.psi;
+  {
+    const Eigen::Index size = nx_ * nx_;
+    const double* tc = model.Tc.data();
+    const double* tr = model.Tr.data();
+    double* mtc = model_.Tc.data();
+    double* mtr = model_.Tr.data();
+    double* atc = absTc_.data();
+    double* ptr = phiTr_.data();
+    double* a1 = A1_0_.data();
+    double* a2 = A2_0_.data();
+    for (Eigen::Index i = 0; i < size; ++i) {
+      const double c = tc[i], r = tr[i], ac = std::abs(c), pr = phi * r;
+      mtc[i] = c;
+      mtr[i] = r;
+      atc[i] = ac;
+      ptr[i] = pr;
+      a1[i] = phi * ac;
+      a2[i] = pr + psi * ac;
+    }
+  }
+  {
+    const Eigen::Index size = nx_ * m_;
+    const double* bc = model.Bc.data();
+    const double* br = model.Br.data();
+    double* mbc = model_.Bc.data();
+    double* mbr = model_.Br.data();
+    double* abc = absBc_.data();
+    double* a3 = A3_.data();
+    double* a4 = A4_.data();
+    double* a5 = A5_.data();
+    for (Eigen::Index i = 0; i < size; ++i) {
+      const double c = bc[i], r = br[i], ac = std::abs(c);
+      mbc[i] = c;
+      mbr[i] = r;
+      abc[i] = ac;
+      a3[i] = phi * ac;
+      a4[i] = phi * r;
+      a5[i] = psi * ac;
+    }
+  }
   has_model_ = true;
   for (LoopSlot& l : loops_) l.gain = 0;  // the closed loops depend on the model; |K| does not
 }
