@@ -6,6 +6,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "sysid/small_product.hpp"
+
 namespace scl::sysid {
 namespace {
 
@@ -80,6 +82,17 @@ double inverse_rcond(const Eigen::MatrixXd& T, Eigen::MatrixXd& Tinv) {
   const double kappa = norm_t * norm_inv;
   if (!std::isfinite(kappa) || kappa == 0.0) return 0.0;
   return 1.0 / (kappa * kappa);
+}
+
+// dst += a bᵀ (a of dst.rows(), b of dst.cols() entries): each entry dst(i, j) + b_j a_i, as
+// Eigen's column-by-column outer product computes it, without its evaluator set-up per call.
+void add_outer(Eigen::Ref<Eigen::MatrixXd> dst, const double* a, const double* b) {
+  const Eigen::Index rows = dst.rows();
+  for (Eigen::Index j = 0; j < dst.cols(); ++j) {
+    const double bj = b[j];
+    double* col = dst.col(j).data();
+    for (Eigen::Index i = 0; i < rows; ++i) col[i] += bj * a[i];
+  }
 }
 
 }  // namespace
@@ -194,14 +207,14 @@ bool InstrumentalIdentifier::observe(const Eigen::Ref<const Eigen::VectorXd>& x,
     // Only the blocks the solve reads, each entry the same product added as in the full outer
     // products: the first l rows of Σ s sᵀ (S_zz, S_zφ, S_zy) and, of Σ s_k s_{k−1}ᵀ, the
     // instruments' block and the [φ; y₊] block.
-    s0_.topRows(l_).noalias() += s_.head(l_) * s_.transpose();
+    add_outer(s0_.topRows(l_), s_.data(), s_.data());  // += s_.head(l) sᵀ
     count_ += 1.0;
     if (have_s_prev_) {
-      s1_.topLeftCorner(l_, l_).noalias() += s_.head(l_) * s_prev_.head(l_).transpose();
-      s1_.bottomRightCorner(q_ + n_, q_ + n_).noalias() +=
-          s_.tail(q_ + n_) * s_prev_.tail(q_ + n_).transpose();
-      p00_.noalias() += s_prev_.head(l_) * s_prev_.head(l_).transpose();
-      p11_.noalias() += s_.head(l_) * s_.head(l_).transpose();
+      // s_.tail(q + n) and s_prev_.tail(q + n) start at index l.
+      add_outer(s1_.topLeftCorner(l_, l_), s_.data(), s_prev_.data());
+      add_outer(s1_.bottomRightCorner(q_ + n_, q_ + n_), s_.data() + l_, s_prev_.data() + l_);
+      add_outer(p00_, s_prev_.data(), s_prev_.data());
+      add_outer(p11_, s_.data(), s_.data());
       pairs_ += 1.0;
     }
     s_prev_ = s_;
@@ -231,29 +244,29 @@ bool InstrumentalIdentifier::solve_plant() {
   if (!(rcond_zz_ >= options_.min_rcond)) return false;
   for (Eigen::Index j = 0; j < l_; ++j) ones_(j) = dz_(j) > 0.0 ? 1.0 / dz_(j) : 0.0;
   xs_.noalias() = ones_.asDiagonal() * s0_.block(0, l_, l_, q_ + n_);
-  x_.noalias() = tz_inv_.transpose() * xs_;
+  detail::assign_product(x_, tz_inv_.transpose(), xs_);
   const auto X = x_.leftCols(q_);
-  minv_.noalias() = X.transpose() * X;  // M, factored below
+  detail::assign_product(minv_, X.transpose(), X);  // M, factored below
   if (!equilibrated_cholesky(minv_, false, dm_, tm_, nullptr)) return false;
   rcond_m_ = inverse_rcond(tm_, tm_inv_);
   if (!(rcond_m_ >= options_.min_rcond)) return false;
   // M⁻¹ = Dm⁻¹ Tm⁻¹ Tm⁻ᵀ Dm⁻¹; H = M⁻¹ Xᵀ Tz⁻ᵀ Dz⁻¹.
-  minv_.noalias() = tm_inv_ * tm_inv_.transpose();
+  detail::assign_product(minv_, tm_inv_, tm_inv_.transpose());
   for (Eigen::Index j = 0; j < q_; ++j) {
     minv_.row(j) /= dm_(j);
     minv_.col(j) /= dm_(j);
   }
-  hz_.noalias() = X.transpose() * tz_inv_.transpose();
-  work_.noalias() = minv_ * hz_;
+  detail::assign_product(hz_, X.transpose(), tz_inv_.transpose());
+  detail::assign_product(work_, minv_, hz_);
   h_.noalias() = work_ * ones_.asDiagonal();
-  theta_new_.noalias() = h_ * s0_.block(0, l_ + q_, l_, n_);  // q × n: Θᵀ
+  detail::assign_product(theta_new_, h_, s0_.block(0, l_ + q_, l_, n_));  // q × n: Θᵀ
   if (!theta_new_.allFinite()) return false;
 
   // Residuals ε = c w, c = [−Θ I], w = [φ; y₊]: lag-1 autocovariance Γ₁ = c Σ w_k w_{k−1}ᵀ cᵀ.
   c_.leftCols(q_) = -theta_new_.transpose();
   c_.rightCols(n_).setIdentity();
-  cw_.noalias() = c_ * s1_.bottomRightCorner(q_ + n_, q_ + n_);
-  g1_.noalias() = cw_ * c_.transpose();
+  detail::assign_product(cw_, c_, s1_.bottomRightCorner(q_ + n_, q_ + n_));
+  detail::assign_product(g1_, cw_, c_.transpose());
   const double dof1 = std::max(1.0, pairs_ - static_cast<double>(q_));
   // Γ₁ = −A Σ_v, Σ_v = diag(s): s_j by least squares on column j.
   for (Eigen::Index j = 0; j < n_; ++j) {
@@ -264,11 +277,11 @@ bool InstrumentalIdentifier::solve_plant() {
   }
   if (!noise_new_.allFinite()) return false;
   // diag(H P Hᵀ) for P = Σ z_{k−1}z_{k−1}ᵀ, Σ z_k z_{k−1}ᵀ, Σ z_k z_kᵀ over consecutive pairs.
-  work_.noalias() = h_ * p00_;
+  detail::assign_product(work_, h_, p00_);
   for (Eigen::Index j = 0; j < q_; ++j) d00_(j) = work_.row(j).dot(h_.row(j));
-  work_.noalias() = h_ * s1_.topLeftCorner(l_, l_);
+  detail::assign_product(work_, h_, s1_.topLeftCorner(l_, l_));
   for (Eigen::Index j = 0; j < q_; ++j) d10_(j) = work_.row(j).dot(h_.row(j));
-  work_.noalias() = h_ * p11_;
+  detail::assign_product(work_, h_, p11_);
   for (Eigen::Index j = 0; j < q_; ++j) d11_(j) = work_.row(j).dot(h_.row(j));
 
   // (3), output i = row i of [A B].
