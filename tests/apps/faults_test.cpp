@@ -165,11 +165,13 @@ TEST_CASE("kill -9 mid-run leaves only a temporary, never taken for a result", "
   CHECK(run_and_signal(args, SIGKILL, std::chrono::milliseconds(700), dir / "log") == 128 + SIGKILL);
   CHECK_FALSE(fs::exists(out));
   CHECK(has_temporary(dir));
-  // A full-level sweep killed in its first run (~1 s each): no result file and no summary.csv, so
-  // merge has nothing to take; --resume removes the dead writer's temporary and runs both.
+  // A sweep killed in its first run (4·10⁶ steps, ~1.3 s each; a full-level 5000 s run took
+  // ~1 s before SHA-NI and 0.25 s after, too short to be killed reliably): no result file and no
+  // summary.csv, so merge has nothing to take; --resume removes the dead writer's temporary and
+  // runs both.
   const auto sweep = dir / "sweep";
   const std::vector<std::string> sweep_args = {"sweep", kSource + "/configs/msd/one_mass.yaml", "--set",
-                                               "stages[0].duration=5000", "--record", "full", "--runs", "2",
+                                               "stages[0].duration=40000", "--record", "summary", "--runs", "2",
                                                "--jobs", "1", "--out", sweep.string()};
   CHECK(run_and_signal(sweep_args, SIGKILL, std::chrono::milliseconds(400), dir / "sweep-log") == 128 + SIGKILL);
   INFO(read(dir / "sweep-log"));
