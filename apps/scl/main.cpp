@@ -25,7 +25,7 @@ int main(int argc, char** argv) {
   // every stage, and every run of a sweep, faults its pages in again and zeroes them. Served from
   // the heap and kept there when freed, they are reused. The peak stays the largest working set
   // (freed memory is reused, not added). Measured in-process (scl bench): msd/curriculum 1.7x,
-  // msd/flat_online 1.25x faster; docs/commands.md.
+  // msd/flat_online 1.25x faster; docs/commands.md, "Memory").
   mallopt(M_MMAP_THRESHOLD, 256 << 20);
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
 #endif
