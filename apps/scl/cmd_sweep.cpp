@@ -319,6 +319,17 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
     std::lock_guard<std::mutex> lock(print_mutex);
     if (!pack_failed.exchange(true)) pack_failure = what;
   };
+  // Hands a finished result file to the pack (with --pack); false if the pack failed.
+  const auto pack_file = [&](std::uint64_t seed, const std::filesystem::path& file) {
+    if (!packer) return true;
+    try {
+      packer->add(seed, file);
+      return true;
+    } catch (const std::exception& e) {
+      pack_error(e.what());
+      return false;
+    }
+  };
   auto worker = [&]() {
     for (int i = next++; i < count; i = next++) {
       if (stop_flag().load() || pack_failed.load()) return;
@@ -354,14 +365,7 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
         reuse_error = reusable(file);
         if (reuse_error.empty()) {
           reused = true;
-          if (packer) {
-            try {
-              packer->add(row.seed, file);
-            } catch (const std::exception& e) {
-              pack_error(e.what());
-              return;
-            }
-          }
+          if (!pack_file(row.seed, file)) return;
         } else {
           reuse_error = file.string() + ": rerun: " + reuse_error;
         }
@@ -408,14 +412,7 @@ int sweep_command(const SweepArgs& args, const Globals& globals) {
           row.stages.push_back(
               summary_row(row.seed, static_cast<int>(s), record.stages[s], base.name));
         row.ok = true;
-        if (packer) {
-          try {
-            packer->add(row.seed, file);
-          } catch (const std::exception& e) {
-            pack_error(e.what());
-            return;
-          }
-        }
+        if (!pack_file(row.seed, file)) return;
       } catch (const std::exception& e) {
         row.error = e.what();
         std::lock_guard<std::mutex> lock(print_mutex);
