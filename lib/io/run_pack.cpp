@@ -233,11 +233,10 @@ std::vector<std::string> RunPack::verify() const {
   try {
     std::vector<unsigned char> block;
     while (i < entries_.size()) {
-      // Entries i .. j-1 in one read of at most kReadBlock bytes (one entry if larger).
-      std::size_t j = i + 1;
-      std::uint64_t bytes = entries_[i].size;
-      while (j < entries_.size() && bytes + entries_[j].size <= kReadBlock) bytes += entries_[j++].size;
+      // Entries i .. j-1 in one read spanning at most kReadBlock bytes (one entry if larger).
       const std::uint64_t first = entries_[i].offset;
+      std::size_t j = i + 1;
+      while (j < entries_.size() && entries_[j].offset + entries_[j].size - first <= kReadBlock) ++j;
       const std::uint64_t span = entries_[j - 1].offset + entries_[j - 1].size - first;
       block.resize(static_cast<std::size_t>(span));
       {
@@ -279,8 +278,10 @@ PackedRun RunPack::stored(const PackEntry& entry) const {
 
 std::vector<unsigned char> RunPack::image(const PackEntry& entry) const {
   const PackedRun run = stored(entry);
-  if (entry.image_size > (std::uint64_t{1} << 40) || entry.image_size > ULONG_MAX)
-    throw RunError(fmt::format("{}: seed {}: image_size {} is not plausible", path_, entry.seed, entry.image_size));
+  // deflate expands at most ~1032:1: a larger image_size is damage, not a file to allocate.
+  if (entry.image_size > entry.size * 1032 + 1024 || entry.image_size > ULONG_MAX)
+    throw RunError(fmt::format("{}: seed {}: image_size {} is not plausible for {} stored bytes", path_, entry.seed,
+                               entry.image_size, entry.size));
   std::vector<unsigned char> image(static_cast<std::size_t>(entry.image_size));
   uLongf size = static_cast<uLongf>(image.size());
   const int rc = uncompress(image.data(), &size, run.stored.data(), static_cast<uLong>(run.stored.size()));
