@@ -2,6 +2,8 @@
 
 #include <fcntl.h>
 #include <fmt/format.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -46,6 +48,24 @@ void write_file_atomically(const std::string& path, const void* data, std::size_
     throw RunError(fmt::format("{}: cannot write {}: rename from {}: {}", path, what, tmp,
                                std::generic_category().message(err)));
   }
+}
+
+int reserve_space(int fd, std::uint64_t bytes) {
+  if (bytes == 0 || ::fallocate(fd, FALLOC_FL_KEEP_SIZE, 0, static_cast<off_t>(bytes)) == 0) return 0;
+  return errno == EOPNOTSUPP || errno == ENOSYS ? 0 : errno;
+}
+
+void release_space(int fd) {
+  struct stat st {};
+  if (::fstat(fd, &st) != 0) return;
+  (void)!::ftruncate(fd, st.st_size + 1);  // may fail at RLIMIT_FSIZE: the next one still frees
+  (void)!::ftruncate(fd, st.st_size);
+}
+
+std::uint64_t file_size_limit() {
+  rlimit fsize{};
+  if (::getrlimit(RLIMIT_FSIZE, &fsize) != 0 || fsize.rlim_cur == RLIM_INFINITY) return UINT64_MAX;
+  return static_cast<std::uint64_t>(fsize.rlim_cur);
 }
 
 }  // namespace scl::io::detail

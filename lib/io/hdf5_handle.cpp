@@ -48,15 +48,16 @@ SilenceErrors::SilenceErrors() {
 
 SilenceErrors::~SilenceErrors() { H5Eset_auto2(H5E_DEFAULT, old_func_, old_data_); }
 
+void digest_u64(Sha256& h, std::uint64_t v) {
+  unsigned char le[8];
+  for (int i = 0; i < 8; ++i) le[i] = static_cast<unsigned char>(v >> (8 * i));
+  h.update(le, 8);
+}
+
 std::string dataset_digest(const hsize_t* dims, std::size_t rank, const void* data, std::size_t bytes) {
   Sha256 h;
-  const auto put = [&](std::uint64_t v) {
-    unsigned char le[8];
-    for (int i = 0; i < 8; ++i) le[i] = static_cast<unsigned char>(v >> (8 * i));
-    h.update(le, 8);
-  };
-  put(rank);
-  for (std::size_t i = 0; i < rank; ++i) put(dims[i]);
+  digest_u64(h, rank);
+  for (std::size_t i = 0; i < rank; ++i) digest_u64(h, dims[i]);
   if (bytes > 0) h.update(data, bytes);
   return h.hex();
 }

@@ -8,6 +8,10 @@
 #include <stdexcept>
 #include <string>
 
+namespace scl {
+class Sha256;
+}
+
 namespace scl::io::detail {
 
 /// An HDF5 failure; what() is "<what we tried>: <HDF5 reason>". Translated to scl::RunError with
@@ -89,6 +93,9 @@ class SilenceErrors {
   H5E_auto2_t old_func_{nullptr};
   void* old_data_{nullptr};
 };
+
+/// Adds `v` to `h` as 8 little-endian bytes (the rank and extents of dataset_digest).
+void digest_u64(Sha256& h, std::uint64_t v);
 
 /// SHA-256 of one dataset: its rank, its extents (8 bytes each, little-endian) and its raw bytes
 /// in memory order (the file's little-endian types on the hosts scl supports).

@@ -415,13 +415,8 @@ std::string verify_file(const std::string& file_path) {
       return fmt::format("{}: {} elements do not fit in a file of {} bytes", path, count, file_bytes);
     // Read in blocks of rows (streamed files hold series of any length).
     Sha256 digest;
-    const auto put = [&](std::uint64_t v) {
-      unsigned char le[8];
-      for (int i = 0; i < 8; ++i) le[i] = static_cast<unsigned char>(v >> (8 * i));
-      digest.update(le, 8);
-    };
-    put(static_cast<std::uint64_t>(rank));
-    for (hsize_t d : dims) put(d);
+    detail::digest_u64(digest, static_cast<std::uint64_t>(rank));
+    for (hsize_t d : dims) detail::digest_u64(digest, d);
     if (rank == 0) {
       buffer.resize(size);
       check(H5Dread(object.get(), native.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()),

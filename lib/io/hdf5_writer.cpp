@@ -1,8 +1,6 @@
 #include "io/hdf5_writer.hpp"
 
 #include <fcntl.h>
-#include <sys/resource.h>
-#include <sys/stat.h>
 #include <fmt/format.h>
 #include <unistd.h>
 
@@ -953,23 +951,14 @@ class StreamedDataset {
     return true;
   }
 
-  void put(std::uint64_t v) {
-    unsigned char le[8];
-    for (int i = 0; i < 8; ++i) le[i] = static_cast<unsigned char>(v >> (8 * i));
-    sha_.update(le, 8);
-  }
+  void put(std::uint64_t v) { detail::digest_u64(sha_, v); }
 
   /// detail::dataset_digest of the rows written, read back chunk by chunk (a stage that ended
   /// before its expected extent: interrupted, diverged, or fewer updates than epochs).
   std::string digest_from_file() {
     Sha256 h;
-    const auto put_to = [&](std::uint64_t v) {
-      unsigned char le[8];
-      for (int i = 0; i < 8; ++i) le[i] = static_cast<unsigned char>(v >> (8 * i));
-      h.update(le, 8);
-    };
-    put_to(static_cast<std::uint64_t>(rank_));
-    for (int j = 0; j < rank_; ++j) put_to(dims_[j]);
+    detail::digest_u64(h, static_cast<std::uint64_t>(rank_));
+    for (int j = 0; j < rank_; ++j) detail::digest_u64(h, dims_[j]);
     const hsize_t block = std::max<hsize_t>(1, (hsize_t{4} << 20) / std::max<hsize_t>(1, row_bytes_));
     std::vector<unsigned char> buffer(static_cast<std::size_t>(std::min(block, dims_[0]) * row_bytes_));
     Handle file_space = checked(H5Dget_space(set_.get()), H5Sclose, path_ + ": dataspace");
@@ -1013,10 +1002,9 @@ class ResultStream::Impl {
     };
     // RLIMIT_FSIZE is not checked by a reservation that keeps the size: check it here (the
     // writes beyond it would fail inside libhdf5 with EFBIG).
-    rlimit fsize{};
-    if (::getrlimit(RLIMIT_FSIZE, &fsize) == 0 && fsize.rlim_cur != RLIM_INFINITY && reserve > fsize.rlim_cur)
+    if (const std::uint64_t limit = detail::file_size_limit(); reserve > limit)
       throw RunError(fmt::format("{}: cannot write result: reserve {} bytes for {}: {} (RLIMIT_FSIZE is {} bytes)",
-                                 path_, reserve, tmp_, error_text(EFBIG), fsize.rlim_cur));
+                                 path_, reserve, tmp_, error_text(EFBIG), limit));
     try {
       guarded([&] {
         writer_ = std::make_unique<Writer>();
@@ -1037,16 +1025,14 @@ class ResultStream::Impl {
       throw;
     }
     // The reservation: blocks for the whole file beyond its (still tiny) end, so that libhdf5's
-    // writes need no new space. A file system without fallocate(2) gets none (best effort).
+    // writes need no new space (detail::reserve_space).
     fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CLOEXEC);
     if (fd_ < 0) {
       const int err = errno;
       abort();
       fail("open", err);
     }
-    if (reserve > 0 && ::fallocate(fd_, FALLOC_FL_KEEP_SIZE, 0, static_cast<off_t>(reserve)) != 0 &&
-        errno != EOPNOTSUPP && errno != ENOSYS) {
-      const int err = errno;
+    if (const int err = detail::reserve_space(fd_, reserve); err != 0) {
       abort();
       throw RunError(fmt::format("{}: cannot write result: reserve {} bytes for {}: {}", path_, reserve, tmp_,
                                  error_text(err)));
@@ -1280,16 +1266,10 @@ class ResultStream::Impl {
     st.kernel_created = true;
   }
 
-  /// Frees the reserved blocks beyond the file's end (the reservation kept the size): a
-  /// truncation to the file's own size does (ext4, XFS, tmpfs; a hole punched beyond the end is a
-  /// no-op on ext4). Through a grown size first, for file systems that skip a same-size truncate.
+  /// Frees the reserved blocks beyond the file's end (detail::release_space) and closes it.
   void release_reservation() {
     if (fd_ < 0) return;
-    struct stat st {};
-    if (reserved_ > 0 && ::fstat(fd_, &st) == 0) {
-      (void)!::ftruncate(fd_, st.st_size + 1);  // may fail at RLIMIT_FSIZE: the next one still frees
-      (void)!::ftruncate(fd_, st.st_size);
-    }
+    if (reserved_ > 0) detail::release_space(fd_);
     ::close(fd_);
     fd_ = -1;
   }

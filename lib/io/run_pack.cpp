@@ -2,7 +2,6 @@
 
 #include <fcntl.h>
 #include <fmt/format.h>
-#include <sys/stat.h>
 #include <unistd.h>
 #include <zlib.h>
 
@@ -334,6 +333,9 @@ void write_pack(const std::string& path, const std::string& config_name, const s
   // The reservation (see ResultStream): the bytes plus the index and a margin for the metadata,
   // made on the new file before libhdf5 writes into it, so that a full disk is refused here.
   const std::uint64_t reserve = total + n * (4 * 8 + kShaLength) + (std::uint64_t{64} << 10);
+  if (const std::uint64_t limit = detail::file_size_limit(); reserve > limit)
+    throw RunError(fmt::format("{}: cannot write run pack: reserve {} bytes for {}: {} (RLIMIT_FSIZE is {} bytes)",
+                               path, reserve, tmp, error_text(EFBIG), limit));
   try {
     const std::lock_guard<std::mutex> lock(detail::library_mutex());
     const detail::SilenceErrors silence;
@@ -346,9 +348,7 @@ void write_pack(const std::string& path, const std::string& config_name, const s
     {
       const int fd = ::open(tmp.c_str(), O_WRONLY | O_CLOEXEC);
       if (fd < 0) throw Hdf5Error(fmt::format("open {}: {}", tmp, error_text(errno)));
-      if (::fallocate(fd, FALLOC_FL_KEEP_SIZE, 0, static_cast<off_t>(reserve)) != 0 && errno != EOPNOTSUPP &&
-          errno != ENOSYS) {
-        const int err = errno;
+      if (const int err = detail::reserve_space(fd, reserve); err != 0) {
         ::close(fd);
         file.close();
         throw Hdf5Error(fmt::format("reserve {} bytes for {}: {}", reserve, tmp, error_text(err)));
@@ -410,11 +410,7 @@ void write_pack(const std::string& path, const std::string& config_name, const s
   // Durable before it replaces the old pack; the reservation beyond the end released.
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CLOEXEC);
   if (fd < 0) throw fail(fmt::format("open {}: {}", tmp, error_text(errno)));
-  struct stat st {};
-  if (::fstat(fd, &st) == 0) {
-    (void)!::ftruncate(fd, st.st_size + 1);
-    (void)!::ftruncate(fd, st.st_size);
-  }
+  detail::release_space(fd);
   if (::fsync(fd) != 0) {
     const int err = errno;
     ::close(fd);

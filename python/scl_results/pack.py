@@ -69,12 +69,17 @@ class Pack:
         start, size = int(self._offset[i]), int(self._size[i])
         with h5py.File(self.path, "r") as f:
             stored = f["images"][start:start + size].tobytes()
+        return self._unpacked(i, stored)
+
+    def _unpacked(self, i, stored):
+        """Entry i's stored bytes checked against the index (sha256) and decompressed (size)."""
+        seed = int(self.seeds[i])
         if hashlib.sha256(stored).hexdigest() != self._sha[i]:
-            raise ValueError("%s: seed %s: sha256 mismatch: the packed run's bytes were modified"
+            raise ValueError("%s: seed %d: sha256 mismatch: the packed run's bytes were modified"
                              % (self.path, seed))
         image = zlib.decompress(stored)
         if len(image) != int(self._image_size[i]):
-            raise ValueError("%s: seed %s: %d bytes decompressed, the index says %d"
+            raise ValueError("%s: seed %d: %d bytes decompressed, the index says %d"
                              % (self.path, seed, len(image), int(self._image_size[i])))
         return image
 
@@ -87,11 +92,7 @@ class Pack:
             data = f["images"][...].tobytes()
         for i, seed in enumerate(self.seeds):
             start, size = int(self._offset[i]), int(self._size[i])
-            stored = data[start:start + size]
-            if hashlib.sha256(stored).hexdigest() != self._sha[i]:
-                raise ValueError("%s: seed %d: sha256 mismatch: the packed run's bytes were modified"
-                                 % (self.path, int(seed)))
-            yield int(seed), zlib.decompress(stored)
+            yield int(seed), self._unpacked(i, data[start:start + size])
 
     def open(self, seed):
         """An h5py.File (read-only) of the run of `seed`, in memory."""
