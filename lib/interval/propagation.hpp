@@ -121,6 +121,7 @@
 
 #include "interval/interval_model.hpp"
 
+
 #if defined(__FAST_MATH__)
 #error "scl::interval: the enclosures are proven for IEEE arithmetic; do not build with -ffast-math"
 #endif
@@ -134,6 +135,9 @@
 #define SCL_INTERVAL_AVX2_DISPATCH 1
 #else
 #define SCL_INTERVAL_AVX2_DISPATCH 0
+#endif
+#if SCL_INTERVAL_AVX2_DISPATCH
+#include <immintrin.h>
 #endif
 
 namespace scl::interval {
@@ -367,6 +371,14 @@ class Propagator {
 #if SCL_INTERVAL_AVX2_DISPATCH
   template <class Inputs>
   __attribute__((target("avx2"))) void enclose_loop_avx2(
+      const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
+      const double* c, const double* r, const Inputs& input, double* out_mid,
+      double* out_rad) const;
+  /// The AVX2 enclosure with every row's two sums in registers: C full groups of four rows and a
+  /// tail of T (0..3) rows, nx_ == 4 C + T. Each entry's operations and their order are those of
+  /// enclose_loop_body, so the results are bit for bit the same.
+  template <int C, int T, class Inputs>
+  __attribute__((target("avx2"))) void enclose_registers(
       const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
       const double* c, const double* r, const Inputs& input, double* out_mid,
       double* out_rad) const;
@@ -702,11 +714,116 @@ __attribute__((target("avx2"))) void Propagator::enclose_loop_avx2(
     const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
     const double* c, const double* r, const Inputs& input, double* out_mid,
     double* out_rad) const {
-  // The quadrotor's nx = 14 with constant trip counts: in the projection the run-time-size
-  // AVX2 loop took 11.9e9 instructions of quadrotor/safe_curriculum_vi (seed 1) against 16.1e9
-  // for SSE2, while a constant-size microbenchmark of it takes half the SSE2 loop's.
-  if (nx_ == 14) return enclose_loop_body<14>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+  // Up to nx = 16 (the quadrotor's safe stages: 14) the sums stay in registers
+  // (enclose_registers): a projection step at nx = 14, m = 4 takes half the time of the
+  // constant-trip-count loop enclose_loop_body<14>, which GCC compiled to scalar operations on
+  // sums kept in memory. Beyond, the run-time-size loop.
+  switch (nx_) {
+    case 9: return enclose_registers<2, 1>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 10: return enclose_registers<2, 2>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 11: return enclose_registers<2, 3>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 12: return enclose_registers<3, 0>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 13: return enclose_registers<3, 1>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 14: return enclose_registers<3, 2>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 15: return enclose_registers<3, 3>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    case 16: return enclose_registers<4, 0>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+    default: break;
+  }
   enclose_loop_body<0>(Mc, A1, A2, c, r, input, out_mid, out_rad);
+}
+
+template <int C, int T, class Inputs>
+__attribute__((target("avx2"))) void Propagator::enclose_registers(
+    const Eigen::MatrixXd& Mc, const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2,
+    const double* c, const double* r, const Inputs& input, double* out_mid,
+    double* out_rad) const {
+  // enclose_loop_body with its loops over the rows unrolled into C four-row registers and a tail
+  // of T rows (two-row and one-row registers), so that the 2 (C + 1) sums stay in registers over
+  // the columns instead of going through memory each column (GCC kept them in memory at nx = 14:
+  // 217 ns a step against 70 ns here). Per entry: om += mc·c_j, orad += (a1·r_j + a2·(|c_j| +
+  // r_j)), then the inputs' om += ω·bc, orad += ((ρ·a3 + μ·a4) + α·a5), then orad += η·scale:
+  // the same products and sums, in the same order, as the scalar loop (no fused multiply-add:
+  // the target is avx2 alone).
+  static_assert(C >= 0 && T >= 0 && T <= 3, "four-row groups and a tail of 0..3 rows");
+  constexpr Eigen::Index n = 4 * C + T;
+  constexpr bool kPair = T >= 2, kSingle = T == 1 || T == 3;
+  constexpr Eigen::Index kPairRow = 4 * C, kSingleRow = 4 * C + (kPair ? 2 : 0);
+  __m256d om[C > 0 ? C : 1], orad[C > 0 ? C : 1];
+  __m128d om2 = _mm_setzero_pd(), orad2 = _mm_setzero_pd();
+  double om1 = 0.0, orad1 = 0.0;
+  for (int q = 0; q < C; ++q) om[q] = orad[q] = _mm256_setzero_pd();
+  // |c_j| + r_j and their sum first (the same sum in the same order): inside the loop below the
+  // scale went to memory for want of registers and its store-to-load chain set the pace.
+  double cr[n];
+  double scale = 1.0;
+  for (Eigen::Index j = 0; j < n; ++j) {
+    cr[j] = std::abs(c[j]) + r[j];
+    scale += cr[j];
+  }
+  const double* mc = Mc.data();
+  const double* a1 = A1.data();
+  const double* a2 = A2.data();
+  for (Eigen::Index j = 0; j < n; ++j, mc += n, a1 += n, a2 += n) {
+    const double cj = c[j], rj = r[j], crj = cr[j];
+    const __m256d vc = _mm256_set1_pd(cj), vr = _mm256_set1_pd(rj), vcr = _mm256_set1_pd(crj);
+    for (int q = 0; q < C; ++q) {
+      om[q] = _mm256_add_pd(om[q], _mm256_mul_pd(_mm256_loadu_pd(mc + 4 * q), vc));
+      orad[q] = _mm256_add_pd(orad[q], _mm256_add_pd(_mm256_mul_pd(_mm256_loadu_pd(a1 + 4 * q), vr),
+                                                     _mm256_mul_pd(_mm256_loadu_pd(a2 + 4 * q), vcr)));
+    }
+    if constexpr (kPair) {
+      const __m128d c2 = _mm_set1_pd(cj), r2 = _mm_set1_pd(rj), cr2 = _mm_set1_pd(crj);
+      om2 = _mm_add_pd(om2, _mm_mul_pd(_mm_loadu_pd(mc + kPairRow), c2));
+      orad2 = _mm_add_pd(orad2, _mm_add_pd(_mm_mul_pd(_mm_loadu_pd(a1 + kPairRow), r2),
+                                           _mm_mul_pd(_mm_loadu_pd(a2 + kPairRow), cr2)));
+    }
+    if constexpr (kSingle) {
+      om1 += mc[kSingleRow] * cj;
+      orad1 += a1[kSingleRow] * rj + a2[kSingleRow] * crj;
+    }
+  }
+  for (Eigen::Index k = 0; k < m_; ++k) {
+    const InputRow w = input(k);
+    const double* bc = model_.Bc.data() + k * n;
+    const double* a3 = A3_.data() + k * n;
+    const double* a4 = A4_.data() + k * n;
+    const double* a5 = A5_.data() + k * n;
+    const __m256d vm = _mm256_set1_pd(w.mid), vr = _mm256_set1_pd(w.rad),
+                  vg = _mm256_set1_pd(w.mag), va = _mm256_set1_pd(w.abs);
+    for (int q = 0; q < C; ++q) {
+      om[q] = _mm256_add_pd(om[q], _mm256_mul_pd(vm, _mm256_loadu_pd(bc + 4 * q)));
+      const __m256d t = _mm256_add_pd(_mm256_mul_pd(vr, _mm256_loadu_pd(a3 + 4 * q)),
+                                      _mm256_mul_pd(vg, _mm256_loadu_pd(a4 + 4 * q)));
+      orad[q] = _mm256_add_pd(orad[q], _mm256_add_pd(t, _mm256_mul_pd(va, _mm256_loadu_pd(a5 + 4 * q))));
+    }
+    if constexpr (kPair) {
+      const __m128d m2 = _mm_set1_pd(w.mid), r2 = _mm_set1_pd(w.rad), g2 = _mm_set1_pd(w.mag),
+                    a2v = _mm_set1_pd(w.abs);
+      om2 = _mm_add_pd(om2, _mm_mul_pd(m2, _mm_loadu_pd(bc + kPairRow)));
+      const __m128d t = _mm_add_pd(_mm_mul_pd(r2, _mm_loadu_pd(a3 + kPairRow)),
+                                   _mm_mul_pd(g2, _mm_loadu_pd(a4 + kPairRow)));
+      orad2 = _mm_add_pd(orad2, _mm_add_pd(t, _mm_mul_pd(a2v, _mm_loadu_pd(a5 + kPairRow))));
+    }
+    if constexpr (kSingle) {
+      om1 += w.mid * bc[kSingleRow];
+      orad1 += w.rad * a3[kSingleRow] + w.mag * a4[kSingleRow] + w.abs * a5[kSingleRow];
+    }
+    scale += w.mag + w.abs;
+  }
+  const double es = rc_.eta * scale;
+  const __m256d ve = _mm256_set1_pd(es);
+  for (int q = 0; q < C; ++q) {
+    _mm256_storeu_pd(out_mid + 4 * q, om[q]);
+    _mm256_storeu_pd(out_rad + 4 * q, _mm256_add_pd(orad[q], ve));
+  }
+  if constexpr (kPair) {
+    _mm_storeu_pd(out_mid + kPairRow, om2);
+    _mm_storeu_pd(out_rad + kPairRow, _mm_add_pd(orad2, _mm_set1_pd(es)));
+  }
+  if constexpr (kSingle) {
+    out_mid[kSingleRow] = om1;
+    out_rad[kSingleRow] = orad1 + es;
+  }
 }
 #endif
 

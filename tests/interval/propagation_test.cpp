@@ -1178,7 +1178,7 @@ TEST_CASE("step, policy_input, project and project_zonotope do not allocate", "[
 TEST_CASE("the AVX2 build of the run-time-size loop gives the SSE2 build's enclosures bit for bit",
           "[interval]") {
   // nx > 8 runs enclose_loop (the quadrotor's safe stages: 14); with wide_vectors() its AVX2
-  // build. Same operations per entry in the same order, so the tubes must be equal bit for bit,
+  // build (enclose_registers up to nx = 16, the AVX2 loop beyond). Same operations per entry in the same order, so the tubes must be equal bit for bit,
   // saturated or not, with model uncertainty and excitation.
   if (!Propagator::avx2_available()) {
     WARN("no AVX2 on this CPU: nothing to compare");
@@ -1186,7 +1186,7 @@ TEST_CASE("the AVX2 build of the run-time-size loop gives the SSE2 build's enclo
   }
   scl::Rng rng(26);
   for (int trial = 0; trial < 40; ++trial) {
-    const Index nx = 9 + trial % 8, m = 1 + trial % 4;
+    const Index nx = 9 + trial % 10, m = 1 + trial % 4;  // 9..16 in registers, 17, 18 not
     const MatrixXd Bc = normal_matrix(rng, nx, m, 0.5), K = normal_matrix(rng, m, nx, 0.5);
     const MatrixXd Tc = contraction(rng, nx, 0.95) + Bc * K;
     const MatrixXd Tr = 1e-3 * normal_matrix(rng, nx, nx, 1.0).cwiseAbs();
