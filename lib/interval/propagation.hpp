@@ -338,6 +338,14 @@ class Propagator {
   template <int M>
   void presaturation_rows(const GainSlot& g, const double* em, const double* er, const double* c,
                           const double* r, double* lo, double* hi) const;
+#if SCL_INTERVAL_AVX2_DISPATCH
+  /// presaturation_rows<M> for M = 3 or 4 with the rows in the four lanes of one AVX2 register:
+  /// each row's sums the same, in the same order (used with wide_vectors()).
+  template <int M>
+  __attribute__((target("avx2"))) void presaturation_rows_avx2(
+      const GainSlot& g, const double* em, const double* er, const double* c, const double* r,
+      double* lo, double* hi) const;
+#endif
   /// rows_ from the presaturation ranges [los, his]: ω, ρ, μ, α of each row, in L (bit set in
   /// the returned mask) or in S (proof step 1).
   std::uint64_t input_rows(const Eigen::Ref<const Eigen::VectorXd>& e_mid,
@@ -538,6 +546,42 @@ inline void Propagator::presaturation_rows(const GainSlot& g, const double* em, 
       presaturation(g.K.data() + k, m_, em[k], er[k], c, r, lo + k, hi + k);
   }
 }
+
+#if SCL_INTERVAL_AVX2_DISPATCH
+template <int M>
+__attribute__((target("avx2"))) void Propagator::presaturation_rows_avx2(
+    const GainSlot& g, const double* em, const double* er, const double* c, const double* r,
+    double* lo, double* hi) const {
+  static_assert(M == 3 || M == 4, "three or four rows in four lanes");
+  // presaturation_rows' lane operations (p − k·c, q + |k|·r, P + |k|·|c|, then
+  // (φq + ψP) + η) on all four rows at once; row 3 of K4 is zero when M = 3.
+  const double e3 = M == 4 ? em[3] : 0.0;
+  __m256d p = _mm256_set_pd(e3, em[2], em[1], em[0]);
+  __m256d q = _mm256_set_pd(M == 4 ? er[3] : 0.0, er[2], er[1], er[0]);
+  __m256d P = _mm256_set_pd(std::abs(e3), std::abs(em[2]), std::abs(em[1]), std::abs(em[0]));
+  const double* kc = g.K4.data();
+  const double* ak = g.absK4.data();
+  for (Eigen::Index j = 0; j < nx_; ++j, kc += 4, ak += 4) {
+    const double cj = c[j];
+    const __m256d c4 = _mm256_set1_pd(cj), r4 = _mm256_set1_pd(r[j]),
+                  a4 = _mm256_set1_pd(std::abs(cj));
+    const __m256d kv = _mm256_loadu_pd(kc), av = _mm256_loadu_pd(ak);
+    p = _mm256_sub_pd(p, _mm256_mul_pd(kv, c4));
+    q = _mm256_add_pd(q, _mm256_mul_pd(av, r4));
+    P = _mm256_add_pd(P, _mm256_mul_pd(av, a4));
+  }
+  const __m256d d = _mm256_add_pd(
+      _mm256_add_pd(_mm256_mul_pd(_mm256_set1_pd(rc_.phi), q), _mm256_mul_pd(_mm256_set1_pd(rc_.psi), P)),
+      _mm256_set1_pd(rc_.eta));
+  alignas(32) double a[4], b[4];
+  _mm256_store_pd(a, _mm256_sub_pd(p, d));
+  _mm256_store_pd(b, _mm256_add_pd(p, d));
+  for (int l = 0; l < M; ++l) {
+    lo[l] = next_down(a[l]);
+    hi[l] = next_up(b[l]);
+  }
+}
+#endif
 
 inline void Propagator::saturated_box(Eigen::Index k, double lo, double hi, double* a, double* b,
                                       double* w, double* s) const {
@@ -1007,8 +1051,19 @@ int Propagator::project(const Eigen::Ref<const Eigen::MatrixXd>& K,
     switch (m_) {
       case 1: presaturation_rows<1>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
       case 2: presaturation_rows<2>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
+#if SCL_INTERVAL_AVX2_DISPATCH
+      case 3:
+        if (wide_) presaturation_rows_avx2<3>(g, e_mid.data(), e_rad.data(), c, r, los, his);
+        else presaturation_rows<3>(g, e_mid.data(), e_rad.data(), c, r, los, his);
+        break;
+      case 4:
+        if (wide_) presaturation_rows_avx2<4>(g, e_mid.data(), e_rad.data(), c, r, los, his);
+        else presaturation_rows<4>(g, e_mid.data(), e_rad.data(), c, r, los, his);
+        break;
+#else
       case 3: presaturation_rows<3>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
       case 4: presaturation_rows<4>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
+#endif
       default: presaturation_rows<0>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
     }
     const std::uint64_t mask = input_rows(e_mid, e_rad, los, his);

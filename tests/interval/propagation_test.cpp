@@ -1175,18 +1175,21 @@ TEST_CASE("step, policy_input, project and project_zonotope do not allocate", "[
   CHECK(std::isfinite(total));
 }
 
-TEST_CASE("the AVX2 build of the run-time-size loop gives the SSE2 build's enclosures bit for bit",
+TEST_CASE("the AVX2 builds (enclosure loop, presaturation rows) give the SSE2 enclosures bit for bit",
           "[interval]") {
   // nx > 8 runs enclose_loop (the quadrotor's safe stages: 14); with wide_vectors() its AVX2
-  // build (enclose_registers up to nx = 16, the AVX2 loop beyond). Same operations per entry in the same order, so the tubes must be equal bit for bit,
+  // build (enclose_registers up to nx = 16, the AVX2 loop beyond), and with three or four inputs
+  // the presaturation rows run in one AVX2 register at every nx. Same operations per entry in the same order, so the tubes must be equal bit for bit,
   // saturated or not, with model uncertainty and excitation.
   if (!Propagator::avx2_available()) {
     WARN("no AVX2 on this CPU: nothing to compare");
     return;
   }
   scl::Rng rng(26);
-  for (int trial = 0; trial < 40; ++trial) {
-    const Index nx = 9 + trial % 10, m = 1 + trial % 4;  // 9..16 in registers, 17, 18 not
+  for (int trial = 0; trial < 68; ++trial) {
+    // nx 9..16 in registers, 17, 18 not; every nx with three and four inputs (their presaturation
+    // rows share one AVX2 register).
+    const Index nx = 2 + trial % 17, m = 1 + trial % 4;
     const MatrixXd Bc = normal_matrix(rng, nx, m, 0.5), K = normal_matrix(rng, m, nx, 0.5);
     const MatrixXd Tc = contraction(rng, nx, 0.95) + Bc * K;
     const MatrixXd Tr = 1e-3 * normal_matrix(rng, nx, nx, 1.0).cwiseAbs();
