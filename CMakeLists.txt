@@ -46,6 +46,36 @@ find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(ZLIB REQUIRED)  # run packs (lib/io/run_pack.cpp); a dependency of libhdf5-dev anyway
 find_package(Threads REQUIRED)
 
+# scl::hdf5, the HDF5 that lib/io links: by default the static libhdf5 (with its szip/libaec)
+# where the system has one, as Debian's libhdf5-dev does. The shared libhdf5 of Debian 12 pulls
+# in ~30 further libraries (curl, gnutls, ldap, krb5, ... for its S3 driver, which scl does not
+# use), and loading them was most of scl's start-up: `scl --version` took 12 ms of CPU against
+# 4 ms linked statically, and `scl run msd/safe_curriculum` 0.93x the wall time (farm-bench -n 9).
+option(SCL_HDF5_STATIC "link the static libhdf5 where one is found" ON)
+add_library(scl_hdf5 INTERFACE)
+add_library(scl::hdf5 ALIAS scl_hdf5)
+set(_scl_hdf5_static "")
+if(SCL_HDF5_STATIC)
+  list(GET HDF5_C_LIBRARIES 0 _scl_hdf5_first)
+  get_filename_component(_scl_hdf5_dir "${_scl_hdf5_first}" DIRECTORY)
+  find_library(SCL_HDF5_STATIC_LIB NAMES libhdf5.a PATHS "${_scl_hdf5_dir}" NO_DEFAULT_PATH)
+  find_library(SCL_SZ_STATIC_LIB NAMES libsz.a)
+  find_library(SCL_AEC_STATIC_LIB NAMES libaec.a)
+  if(SCL_HDF5_STATIC_LIB AND SCL_SZ_STATIC_LIB AND SCL_AEC_STATIC_LIB)
+    set(_scl_hdf5_static "${SCL_HDF5_STATIC_LIB}")
+  endif()
+endif()
+if(_scl_hdf5_static)
+  message(STATUS "scl: static HDF5 ${_scl_hdf5_static}")
+  target_include_directories(scl_hdf5 SYSTEM INTERFACE ${HDF5_C_INCLUDE_DIRS})
+  target_compile_definitions(scl_hdf5 INTERFACE ${HDF5_C_DEFINITIONS})
+  target_link_libraries(scl_hdf5 INTERFACE "${_scl_hdf5_static}" "${SCL_SZ_STATIC_LIB}"
+                        "${SCL_AEC_STATIC_LIB}" ZLIB::ZLIB Threads::Threads ${CMAKE_DL_LIBS} m)
+else()
+  message(STATUS "scl: shared HDF5")
+  target_link_libraries(scl_hdf5 INTERFACE HDF5::HDF5)
+endif()
+
 configure_file(lib/common/version.hpp.in ${CMAKE_BINARY_DIR}/generated/scl/version.hpp @ONLY)
 
 add_subdirectory(lib)
@@ -64,8 +94,8 @@ install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs
         FILES_MATCHING PATTERN "*.md" PATTERN "*.png" PATTERN "notebooks" EXCLUDE)
 
 # `cpack -G DEB` in the build directory: a Debian package for /usr. The shared-library
-# dependencies of bin/scl are found by dpkg-shlibdeps (libyaml-cpp0.7, libhdf5-103-1,
-# libspdlog1.10-fmt9, libfmt9, libc6, libstdc++6, libgcc-s1 on Debian 12); the Python reader needs
+# dependencies of bin/scl are found by dpkg-shlibdeps (libyaml-cpp0.7, libspdlog1.10-fmt9, libfmt9,
+# zlib1g, libc6, libstdc++6, libgcc-s1 on Debian 12; libhdf5-103-1 too with SCL_HDF5_STATIC=OFF); the Python reader needs
 # numpy and h5py; pandas, matplotlib and Jupyter are for its DataFrames and the notebook.
 # cpack (and `make install`) install what is built and do not build `all` first, so that a
 # package needs the scl target only (scripts/package-test builds it), not the test suite.

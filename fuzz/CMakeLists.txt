@@ -18,4 +18,4 @@ scl_add_fuzzer(fuzz_config SOURCES fuzz_config.cpp LIBS scl::config)
 
 # bytes -> result file -> scl::io::read_summary; only scl::RunError may escape. Raw HDF5 files
 # and structured recipes (see the source).
-scl_add_fuzzer(fuzz_hdf5_summary SOURCES fuzz_hdf5_summary.cpp LIBS scl::io HDF5::HDF5)
+scl_add_fuzzer(fuzz_hdf5_summary SOURCES fuzz_hdf5_summary.cpp LIBS scl::io scl::hdf5)
