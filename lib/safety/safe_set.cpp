@@ -57,14 +57,23 @@ VisitedIndex::VisitedIndex(std::vector<int> states, Eigen::VectorXd delta, int c
   cell_.assign(states_.size(), 0);
   if (delta_.size() != static_cast<Eigen::Index>(states_.size()) || !(delta_.array() > 0.0).all())
     throw std::invalid_argument("VisitedIndex: one positive delta per closeness state");
+  inv_delta_ = delta_.cwiseInverse();
   keys_.assign(static_cast<std::size_t>(capacity_), 0);
   used_.assign(static_cast<std::size_t>(capacity_), 0);
   count_.assign(static_cast<std::size_t>(capacity_), 0);
   reps_.reset(new double[static_cast<std::size_t>(capacity_) * static_cast<std::size_t>(per_cell_) * states_.size()]);
 }
 
-std::int64_t VisitedIndex::cell_index(double x, double delta) {
-  const double c = std::floor(x / delta);
+std::int64_t VisitedIndex::cell_index(double x, double delta, double inv) {
+  // The cell is floor(fl(x/δ)); the division dominated the closeness test (called at every step
+  // of every projection past h_min). q = fl(x·inv), inv = fl(1/δ), and fl(x/δ) both lie within
+  // 1.5 ε|x/δ| of each other (ε = 2⁻⁵², three roundings of u = ε/2), so where q is more than
+  // 4 ε|q| from every integer the two have the same floor; elsewhere (near a cell boundary, at
+  // |q| >= 2⁵⁰, NaN, ±inf) the division decides. Either way the cell of the division.
+  const double q = x * inv;
+  double c = std::floor(q);
+  const double margin = 4.0 * std::numeric_limits<double>::epsilon() * std::abs(q);
+  if (!(q - c > margin && (c + 1.0) - q > margin)) c = std::floor(x / delta);
   return static_cast<std::int64_t>(std::max(-1e15, std::min(1e15, c)));
 }
 
@@ -80,7 +89,8 @@ std::uint64_t VisitedIndex::key_of(const std::int64_t* cell) const {
 
 std::uint64_t VisitedIndex::key(const Eigen::Ref<const Eigen::VectorXd>& X) const {
   for (std::size_t i = 0; i < states_.size(); ++i)
-    cell_[i] = cell_index(X(states_[i]), delta_(static_cast<Eigen::Index>(i)));
+    cell_[i] = cell_index(X(states_[i]), delta_(static_cast<Eigen::Index>(i)),
+                          inv_delta_(static_cast<Eigen::Index>(i)));
   return key_of(cell_.data());
 }
 
@@ -141,8 +151,8 @@ bool VisitedIndex::close(const Eigen::Ref<const Eigen::VectorXd>& mid, const Eig
     const auto ii = static_cast<Eigen::Index>(i);
     const double m = mid(states_[i]), t = delta_(ii) - rad(states_[i]);
     if (!(t >= 0.0)) return false;
-    lo_[i] = cell_index(interval::next_down(m - t), delta_(ii));
-    hi_[i] = cell_index(interval::next_up(m + t), delta_(ii));
+    lo_[i] = cell_index(interval::next_down(m - t), delta_(ii), inv_delta_(ii));
+    hi_[i] = cell_index(interval::next_up(m + t), delta_(ii), inv_delta_(ii));
     cell_[i] = lo_[i];
   }
   for (;;) {

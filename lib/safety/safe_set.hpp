@@ -66,19 +66,21 @@ class VisitedIndex {
   bool narrow(const Eigen::Ref<const Eigen::VectorXd>& rad) const;
   std::int64_t size() const { return stored_; }
   bool neighbours() const { return neighbours_; }
+  /// floor(x / δ), clamped to ±1e15; inv = fl(1/δ). Bit for bit the division's cell, with a
+  /// multiplication where x·inv is not within rounding of an integer (safe_set.cpp).
+  static std::int64_t cell_index(double x, double delta, double inv);
 
  private:
   std::uint64_t key(const Eigen::Ref<const Eigen::VectorXd>& X) const;
   /// Key of the cell with integer coordinates cell[0..k) (key(X) is key_of(floor(X/δ))).
   std::uint64_t key_of(const std::int64_t* cell) const;
-  static std::int64_t cell_index(double x, double delta);
   /// Whether a state stored in slot s lies within δ − rad of mid.
   bool slot_close(std::int64_t s, const Eigen::Ref<const Eigen::VectorXd>& mid,
                   const Eigen::Ref<const Eigen::VectorXd>& rad) const;
   std::int64_t find(std::uint64_t key) const;  ///< slot holding key, or -1
   std::int64_t insert(std::uint64_t key);      ///< slot for key (new if needed), -1 if full
   std::vector<int> states_;
-  Eigen::VectorXd delta_;
+  Eigen::VectorXd delta_, inv_delta_;  ///< δ and fl(1/δ) per closeness state
   std::int64_t capacity_;
   int per_cell_;
   std::vector<std::uint64_t> keys_;

@@ -1,4 +1,5 @@
 #include "safety/sherpa.hpp"
+#include "common/rng.hpp"
 
 #include <catch2/catch.hpp>
 #include <algorithm>
@@ -83,6 +84,36 @@ TEST_CASE("visited-state index: a box is close only inside a visited delta-box",
   CHECK_FALSE(idx.close(mid, rad));
   rad << 0.3, 0.0;
   CHECK_FALSE(idx.narrow(rad));
+}
+
+TEST_CASE("visited-state cells: the multiplication gives the division's cell, also at the edges",
+          "[safety]") {
+  // cell_index multiplies by fl(1/δ) away from cell boundaries and divides near them; it must
+  // return floor(fl(x/δ)) (clamped) for every x, in particular a few ulps from a multiple of δ.
+  const auto division = [](double x, double d) {
+    const double c = std::floor(x / d);
+    return static_cast<std::int64_t>(std::max(-1e15, std::min(1e15, c)));
+  };
+  scl::Rng rng(7);
+  long near_edges = 0;
+  for (int trial = 0; trial < 200000; ++trial) {
+    const double d = std::exp(rng.uniform(-12.0, 3.0)) * (rng.uniform() < 0.1 ? 0.1 : 1.0);
+    double x;
+    if (trial % 2 == 0) {
+      x = rng.uniform(-1e4, 1e4) * d;
+    } else {  // within a few ulps of a multiple k·δ
+      x = std::round(rng.uniform(-1e6, 1e6)) * d;
+      const int steps = static_cast<int>(rng.uniform(-4.0, 4.0));
+      for (int s = 0; s < std::abs(steps); ++s) x = steps > 0 ? std::nextafter(x, 1e300) : std::nextafter(x, -1e300);
+      ++near_edges;
+    }
+    INFO("x = " << x << ", delta = " << d);
+    REQUIRE(VisitedIndex::cell_index(x, d, 1.0 / d) == division(x, d));
+  }
+  for (const double x : {0.0, -0.0, 1e300, -1e300, std::numeric_limits<double>::infinity(),
+                         -std::numeric_limits<double>::infinity(), 4.5e15, -4.5e15})
+    CHECK(VisitedIndex::cell_index(x, 0.3, 1.0 / 0.3) == division(x, 0.3));
+  CHECK(near_edges > 50000);
 }
 
 TEST_CASE("visited-state index with neighbours: exact over the stored states", "[safety]") {
