@@ -362,6 +362,11 @@ class Propagator {
   void rebuild(const GainSlot& g, std::uint64_t mask, LoopSlot* out) const;
   template <int N>
   void rebuild_columns(const GainSlot& g, std::uint64_t mask, LoopSlot* out) const;
+#if SCL_INTERVAL_AVX2_DISPATCH
+  /// rebuild() for run-time sizes, compiled for AVX2 (wide_vectors()): the same entries.
+  __attribute__((target("avx2"))) void rebuild_avx2(const GainSlot& g, std::uint64_t mask,
+                                                    LoopSlot* out) const;
+#endif
   /// m̂ and rad' from the box [c ± r], the closed-loop matrices and the input rows (proof 3–4).
   /// Not inlined into project(): inlined, it pushed presaturation_rows, input_rows and the
   /// visits out of project() (callgrind, msd/safe_curriculum: Sherpa::filter +13 %).
@@ -673,6 +678,9 @@ inline void Propagator::rebuild(const GainSlot& g, std::uint64_t mask, LoopSlot*
     case 8: return rebuild_columns<8>(g, mask, out);
     default: break;
   }
+#if SCL_INTERVAL_AVX2_DISPATCH
+  if (wide_) return rebuild_avx2(g, mask, out);
+#endif
   Eigen::MatrixXd &Mc = out->Mc, &A1 = out->A1, &A2 = out->A2;
   for (Eigen::Index j = 0; j < nx_; ++j) {
     Mc.col(j) = model_.Tc.col(j);
@@ -687,6 +695,44 @@ inline void Propagator::rebuild(const GainSlot& g, std::uint64_t mask, LoopSlot*
     A2.col(j) = phiTr_.col(j) + rc_.psi * A2.col(j);
   }
 }
+
+#if SCL_INTERVAL_AVX2_DISPATCH
+inline __attribute__((target("avx2"))) void Propagator::rebuild_avx2(const GainSlot& g,
+                                                                     std::uint64_t mask,
+                                                                     LoopSlot* out) const {
+  // rebuild()'s run-time-size loop as plain loops over each column's entries, which GCC
+  // vectorises four entries wide here: per entry the same operations in the same order
+  // (Mc = Tc, then − K(k, j)·Bc(:, k) for k in L in order; Ā likewise with +|K(k, j)|·|Bc(:, k)|;
+  // A1 = φ|Mc|, A2 = φTr + ψĀ).
+  const Eigen::Index n = nx_;
+  for (Eigen::Index j = 0; j < n; ++j) {
+    double* __restrict mc = out->Mc.data() + j * n;
+    double* __restrict a1 = out->A1.data() + j * n;
+    double* __restrict a2 = out->A2.data() + j * n;
+    const double* __restrict tc = model_.Tc.data() + j * n;
+    const double* __restrict atc = absTc_.data() + j * n;
+    const double* __restrict ptr = phiTr_.data() + j * n;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      mc[i] = tc[i];
+      a2[i] = atc[i];
+    }
+    for (Eigen::Index k = 0; k < m_; ++k) {
+      if (!((mask >> k) & 1U)) continue;
+      const double kj = g.K(k, j), akj = std::abs(kj);
+      const double* __restrict bc = model_.Bc.data() + k * n;
+      const double* __restrict abc = absBc_.data() + k * n;
+      for (Eigen::Index i = 0; i < n; ++i) {
+        mc[i] -= kj * bc[i];
+        a2[i] += akj * abc[i];
+      }
+    }
+    for (Eigen::Index i = 0; i < n; ++i) {
+      a1[i] = rc_.phi * std::abs(mc[i]);
+      a2[i] = ptr[i] + rc_.psi * a2[i];
+    }
+  }
+}
+#endif
 
 template <int N>
 void Propagator::rebuild_columns(const GainSlot& g, std::uint64_t mask, LoopSlot* out) const {
