@@ -18,64 +18,125 @@ double dare_residual(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const E
 DareResult solve_dare(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B,
                       const Eigen::MatrixXd& Q, const Eigen::MatrixXd& R,
                       const DareOptions& options) {
-  DareResult out;
-  const Eigen::Index n = A.rows();
-  const Eigen::Index m = B.cols();
-  if (A.cols() != n || B.rows() != n || Q.rows() != n || Q.cols() != n || R.rows() != m ||
-      R.cols() != m) {
-    out.message = "inconsistent sizes: need A n x n, B n x m, Q n x n, R m x m";
-    return out;
-  }
-  if (!A.allFinite() || !B.allFinite() || !Q.allFinite() || !R.allFinite()) {
-    out.message = "non-finite entries in A, B, Q or R";
-    return out;
-  }
-  if ((R - R.transpose()).norm() > 1e-12 * std::max(1.0, R.norm()) ||
-      (Q - Q.transpose()).norm() > 1e-12 * std::max(1.0, Q.norm())) {
-    out.message = "Q and R must be symmetric";
-    return out;
-  }
-  Eigen::LLT<Eigen::MatrixXd> R_llt(R);
-  if (R_llt.info() != Eigen::Success) {
-    out.message = "R is not positive definite";
-    return out;
-  }
+  DareSolver solver(A.rows(), B.cols());
+  return solver.solve(A, B, Q, R, options);
+}
 
-  const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(n, n);
-  Eigen::MatrixXd Ak = A;
-  Eigen::MatrixXd Gk = B * R_llt.solve(B.transpose());
-  Gk = 0.5 * (Gk + Gk.transpose());
-  Eigen::MatrixXd Hk = Q;
+DareSolver::DareSolver(Eigen::Index n, Eigen::Index m)
+    : n_(n),
+      m_(m),
+      I_(Eigen::MatrixXd::Identity(n, n)),
+      RinvBt_(m, n),
+      Ak_(n, n),
+      Gk_(n, n),
+      Hk_(n, n),
+      W_in_(n, n),
+      WinvA_(n, n),
+      WinvG_(n, n),
+      AtH_(n, n),
+      AWinvG_(n, n),
+      H_next_(n, n),
+      G_next_(n, n),
+      A_next_(n, n),
+      BtX_(m, n),
+      BtXA_(m, n),
+      S_(m, m),
+      AtX_(n, n),
+      AtXA_(n, n),
+      BtXA_K_(n, n),
+      res_(n, n),
+      A_cl_(n, n),
+      R_llt_(m),
+      W_(n),
+      S_ldlt_(m),
+      radius_(n) {
+  out_.X.resize(n, n);
+  out_.K.resize(m, n);
+}
+
+// Every step below is the one of the plain formulation (kept in the comments) with its
+// temporaries named: Eigen evaluates a nested product's inner factor into a plain matrix, and
+// `X = Y + P * Q` as X = Y; X += P Q, which is what `.noalias() = Y + P * Q` does into X, so the
+// kernels and their order are unchanged. Operands and destinations stay full (heap) matrices of
+// the same shapes as those temporaries.
+const DareResult& DareSolver::solve(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B,
+                                    const Eigen::MatrixXd& Q, const Eigen::MatrixXd& R,
+                                    const DareOptions& options) {
+  DareResult& out = out_;
+  out.status = DareStatus::kBadInput;
+  out.residual = 0.0;
+  out.closed_loop_radius = 0.0;
+  out.iterations = 0;
+  out.message.clear();
+  // A failure before X exists leaves X and K empty, as a fresh DareResult (callers test X.size()).
+  const auto fail = [&out](DareStatus status, const char* message) -> const DareResult& {
+    out.status = status;
+    out.message = message;
+    out.X.resize(0, 0);
+    out.K.resize(0, 0);
+    return out;
+  };
+  const Eigen::Index n = n_;
+  const Eigen::Index m = m_;
+  if (A.rows() != n || A.cols() != n || B.rows() != n || B.cols() != m || Q.rows() != n ||
+      Q.cols() != n || R.rows() != m || R.cols() != m)
+    return fail(DareStatus::kBadInput,
+                "inconsistent sizes: need A n x n, B n x m, Q n x n, R m x m");
+  if (!A.allFinite() || !B.allFinite() || !Q.allFinite() || !R.allFinite())
+    return fail(DareStatus::kBadInput, "non-finite entries in A, B, Q or R");
+  if ((R - R.transpose()).norm() > 1e-12 * std::max(1.0, R.norm()) ||
+      (Q - Q.transpose()).norm() > 1e-12 * std::max(1.0, Q.norm()))
+    return fail(DareStatus::kBadInput, "Q and R must be symmetric");
+  R_llt_.compute(R);
+  if (R_llt_.info() != Eigen::Success) return fail(DareStatus::kBadInput, "R is not positive definite");
+
+  Ak_ = A;
+  RinvBt_ = R_llt_.solve(B.transpose());  // G_0 = B R⁻¹ Bᵀ
+  Gk_.noalias() = B * RinvBt_;
+  Gk_ = 0.5 * (Gk_ + Gk_.transpose());
+  Hk_ = Q;
   bool converged = false;
   for (int it = 0; it < options.max_iterations; ++it) {
     out.iterations = it + 1;
-    Eigen::PartialPivLU<Eigen::MatrixXd> W(I + Gk * Hk);
-    const Eigen::MatrixXd WinvA = W.solve(Ak);                 // W⁻¹ A_k
-    const Eigen::MatrixXd WinvG = W.solve(Gk);                 // W⁻¹ G_k
-    Eigen::MatrixXd H_next = Hk + Ak.transpose() * Hk * WinvA;
-    Eigen::MatrixXd G_next = Gk + Ak * WinvG * Ak.transpose();
-    Eigen::MatrixXd A_next = Ak * WinvA;
-    H_next = 0.5 * (H_next + H_next.transpose());
-    G_next = 0.5 * (G_next + G_next.transpose());
-    if (!H_next.allFinite() || !G_next.allFinite() || !A_next.allFinite()) {
-      out.status = DareStatus::kNotStabilising;
-      out.message = "doubling diverged (no stabilising solution: (A, B) not stabilisable?)";
-      return out;
-    }
-    const double change = (H_next - Hk).norm() / std::max(1.0, H_next.norm());
-    Hk = std::move(H_next);
-    Gk = std::move(G_next);
-    Ak = std::move(A_next);
+    W_in_.noalias() = I_ + Gk_ * Hk_;  // W = I + G_k H_k
+    W_.compute(W_in_);
+    WinvA_ = W_.solve(Ak_);  // W⁻¹ A_k
+    WinvG_ = W_.solve(Gk_);  // W⁻¹ G_k
+    AtH_.noalias() = Ak_.transpose() * Hk_;
+    H_next_.noalias() = Hk_ + AtH_ * WinvA_;  // H_k + A_kᵀ H_k W⁻¹ A_k
+    AWinvG_.noalias() = Ak_ * WinvG_;
+    G_next_.noalias() = Gk_ + AWinvG_ * Ak_.transpose();  // G_k + A_k W⁻¹ G_k A_kᵀ
+    A_next_.noalias() = Ak_ * WinvA_;
+    // In place as the plain formulation wrote them (the same reads and writes).
+    H_next_ = 0.5 * (H_next_ + H_next_.transpose());
+    G_next_ = 0.5 * (G_next_ + G_next_.transpose());
+    if (!H_next_.allFinite() || !G_next_.allFinite() || !A_next_.allFinite())
+      return fail(DareStatus::kNotStabilising,
+                  "doubling diverged (no stabilising solution: (A, B) not stabilisable?)");
+    const double change = (H_next_ - Hk_).norm() / std::max(1.0, H_next_.norm());
+    Hk_.swap(H_next_);
+    Gk_.swap(G_next_);
+    Ak_.swap(A_next_);
     if (change <= options.tolerance) {
       converged = true;
       break;
     }
   }
-  out.X = Hk;
-  const Eigen::MatrixXd S = R + B.transpose() * Hk * B;
-  out.K = S.ldlt().solve(B.transpose() * Hk * A);
-  out.residual = dare_residual(A, B, Q, R, Hk);
-  out.closed_loop_radius = spectral_radius(A - B * out.K);
+  out.X = Hk_;
+  // S = R + BᵀXB and K = S⁻¹ BᵀXA; dare_residual(A, B, Q, R, X) recomputes BᵀX A, S and its
+  // solve of BᵀXA (= K): the same values, taken from here.
+  BtX_.noalias() = B.transpose() * Hk_;
+  S_.noalias() = R + BtX_ * B;
+  BtXA_.noalias() = BtX_ * A;
+  S_ldlt_.compute(S_);
+  out.K = S_ldlt_.solve(BtXA_);
+  AtX_.noalias() = A.transpose() * Hk_;
+  AtXA_.noalias() = AtX_ * A;
+  BtXA_K_.noalias() = BtXA_.transpose() * out.K;
+  res_ = AtXA_ - BtXA_K_ + Q - Hk_;  // AᵀXA − (BᵀXA)ᵀ S⁻¹ BᵀXA + Q − X
+  out.residual = res_.norm() / std::max(1.0, Hk_.norm());
+  A_cl_.noalias() = A - B * out.K;
+  out.closed_loop_radius = radius_(A_cl_);
   if (!converged) {
     out.status = DareStatus::kNotConverged;
     out.message = "doubling did not converge in " + std::to_string(options.max_iterations) +

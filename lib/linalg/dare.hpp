@@ -10,6 +10,8 @@
 #include <Eigen/Dense>
 #include <string>
 
+#include "linalg/eig.hpp"
+
 namespace scl::linalg {
 
 enum class DareStatus { kOk, kNotConverged, kNotStabilising, kBadInput };
@@ -36,6 +38,37 @@ struct DareOptions {
 DareResult solve_dare(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B,
                       const Eigen::MatrixXd& Q, const Eigen::MatrixXd& R,
                       const DareOptions& options = {});
+
+/// solve_dare for one size (A n x n, B n x m) with every matrix and decomposition of the doubling
+/// sized once, for a caller that solves many DAREs of that size (the safety filter's model gain,
+/// a new identified model every few steps): a solve that ends kOk does not allocate. The same
+/// operations in the same order as solve_dare, which is this with a fresh workspace, so the
+/// results are bit for bit solve_dare's.
+class DareSolver {
+ public:
+  DareSolver(Eigen::Index n, Eigen::Index m);
+  /// solve_dare(A, B, Q, R, options); the result lives until the next solve. Other sizes than
+  /// the workspace's are kBadInput.
+  const DareResult& solve(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B,
+                          const Eigen::MatrixXd& Q, const Eigen::MatrixXd& R,
+                          const DareOptions& options = {});
+
+ private:
+  Eigen::Index n_, m_;
+  DareResult out_;
+  Eigen::MatrixXd I_;
+  Eigen::MatrixXd RinvBt_;                  // m x n: R⁻¹ Bᵀ
+  Eigen::MatrixXd Ak_, Gk_, Hk_;            // the doubling's iterates
+  Eigen::MatrixXd W_in_, WinvA_, WinvG_;    // I + G_k H_k, W⁻¹ A_k, W⁻¹ G_k
+  Eigen::MatrixXd AtH_, AWinvG_;            // A_kᵀ H_k, A_k W⁻¹ G_k
+  Eigen::MatrixXd H_next_, G_next_, A_next_;
+  Eigen::MatrixXd BtX_, BtXA_, S_;          // m x n, m x n, m x m
+  Eigen::MatrixXd AtX_, AtXA_, BtXA_K_, res_, A_cl_;  // the residual and the closed loop
+  Eigen::LLT<Eigen::MatrixXd> R_llt_;
+  Eigen::PartialPivLU<Eigen::MatrixXd> W_;
+  Eigen::LDLT<Eigen::MatrixXd> S_ldlt_;
+  SpectralRadius radius_;
+};
 
 /// Relative Frobenius residual of the DARE at X.
 double dare_residual(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const Eigen::MatrixXd& Q,
