@@ -16,8 +16,14 @@ std::vector<std::string> LqtTask::Z_names() const {
 
 Eigen::MatrixXd LqtTask::B1_columns(const std::vector<int>& inputs) const {
   Eigen::MatrixXd out(B1.rows(), static_cast<Eigen::Index>(inputs.size()));
-  for (std::size_t j = 0; j < inputs.size(); ++j) out.col(static_cast<Eigen::Index>(j)) = B1.col(inputs[j]);
+  B1_columns(inputs, out);
   return out;
+}
+
+void LqtTask::B1_columns(const std::vector<int>& inputs, Eigen::Ref<Eigen::MatrixXd> out) const {
+  if (out.rows() != B1.rows() || out.cols() != static_cast<Eigen::Index>(inputs.size()))
+    throw std::invalid_argument("B1_columns: out must be (n+p) x inputs");
+  for (std::size_t j = 0; j < inputs.size(); ++j) out.col(static_cast<Eigen::Index>(j)) = B1.col(inputs[j]);
 }
 
 LqtTask make_lqt_task(const plant::LtiModel& plant, const signal::Reference& reference,
@@ -107,6 +113,13 @@ ClosedLoopRadius::ClosedLoopRadius(const LqtTask& task)
       A_cl_(task.n, task.n),
       radius_(task.n) {}
 
+void ClosedLoopRadius::set_plant(const LqtTask& task) {
+  if (task.n != n_ || task.B1.cols() != B_.cols())
+    throw std::invalid_argument("ClosedLoopRadius::set_plant: a task of other sizes");
+  A_ = task.T.topLeftCorner(n_, n_);
+  B_ = task.B1.topRows(n_);
+}
+
 double ClosedLoopRadius::operator()(const Eigen::MatrixXd& K_full) {
   if (K_full.rows() != B_.cols() || K_full.cols() < n_)
     throw std::invalid_argument("closed_loop_radius: K must be m x (n+p)");
@@ -118,23 +131,70 @@ double ClosedLoopRadius::operator()(const Eigen::MatrixXd& K_full) {
 }
 
 Optimum lqt_optimum(const LqtTask& task, const Eigen::MatrixXd& K_supervisor) {
-  Optimum out;
-  Eigen::MatrixXd T_eff = task.T;
-  if (!task.supervisor_inputs.empty())
-    T_eff -= task.B1_columns(task.supervisor_inputs) * K_supervisor;
-  const Eigen::MatrixXd Ba = task.B1_columns(task.agent_inputs);
+  LqtOptimum optimum(task);
+  return optimum(task, K_supervisor);
+}
+
+LqtOptimum::LqtOptimum(const LqtTask& task)
+    : nx_(task.n + task.p),
+      ma_(task.m_a()),
+      ms_(static_cast<Eigen::Index>(task.supervisor_inputs.size())),
+      dare_(nx_, ma_),
+      T_eff_(nx_, nx_),
+      Bs_(nx_, ms_),
+      BsKs_(nx_, nx_),
+      Ba_(nx_, ma_),
+      sgT_(nx_, nx_),
+      sgBa_(nx_, ma_),
+      gTtP_(nx_, nx_),
+      gBtP_(ma_, nx_),
+      H_XX_(nx_, nx_),
+      H_Xu_(nx_, ma_),
+      H_uu_(ma_, ma_),
+      H_uu_ldlt_(ma_) {
+  out_.H.resize(nx_ + ma_, nx_ + ma_);
+  out_.K.resize(ma_, nx_);
+}
+
+// The temporaries the plain expressions had are named (see linalg::DareSolver::solve): a block
+// assigned `Y + P * Q` or a product is evaluated by Eigen into a plain temporary first, and a
+// product's inner factor too, so each is one here. γ T_effᵀ P is in both H_XX and H_Xu, once.
+const Optimum& LqtOptimum::operator()(const LqtTask& task, const Eigen::MatrixXd& K_supervisor) {
+  if (task.n + task.p != nx_ || task.m_a() != ma_ ||
+      static_cast<Eigen::Index>(task.supervisor_inputs.size()) != ms_)
+    throw std::invalid_argument("LqtOptimum: a task of other sizes than the workspace's");
+  Optimum& out = out_;
+  T_eff_ = task.T;
+  if (ms_ > 0) {
+    task.B1_columns(task.supervisor_inputs, Bs_);
+    BsKs_.noalias() = Bs_ * K_supervisor;
+    T_eff_ -= BsKs_;  // T − B_s K_s
+  }
+  task.B1_columns(task.agent_inputs, Ba_);
   const double sg = std::sqrt(task.gamma);
-  out.dare = linalg::solve_dare(sg * T_eff, sg * Ba, task.Q1, task.R);
-  if (out.dare.X.size() == 0) return out;
+  sgT_ = sg * T_eff_;
+  sgBa_ = sg * Ba_;
+  out.dare = dare_.solve(sgT_, sgBa_, task.Q1, task.R);
+  if (out.dare.X.size() == 0) {
+    out.H.resize(0, 0);
+    out.K.resize(0, 0);
+    return out;
+  }
   const Eigen::MatrixXd& P = out.dare.X;
-  const Eigen::Index nx = task.n + task.p;
-  const Eigen::Index ma = task.m_a();
+  const Eigen::Index nx = nx_;
+  const Eigen::Index ma = ma_;
   out.H.resize(nx + ma, nx + ma);
-  out.H.topLeftCorner(nx, nx) = task.Q1 + task.gamma * T_eff.transpose() * P * T_eff;
-  out.H.topRightCorner(nx, ma) = task.gamma * T_eff.transpose() * P * Ba;
+  gTtP_.noalias() = task.gamma * T_eff_.transpose() * P;
+  H_XX_.noalias() = task.Q1 + gTtP_ * T_eff_;  // Q1 + γ T_effᵀ P T_eff
+  out.H.topLeftCorner(nx, nx) = H_XX_;
+  H_Xu_.noalias() = gTtP_ * Ba_;  // γ T_effᵀ P B_a
+  out.H.topRightCorner(nx, ma) = H_Xu_;
   out.H.bottomLeftCorner(ma, nx) = out.H.topRightCorner(nx, ma).transpose();
-  out.H.bottomRightCorner(ma, ma) = task.R + task.gamma * Ba.transpose() * P * Ba;
-  out.K = out.H.bottomRightCorner(ma, ma).ldlt().solve(out.H.bottomLeftCorner(ma, nx));
+  gBtP_.noalias() = task.gamma * Ba_.transpose() * P;
+  H_uu_.noalias() = task.R + gBtP_ * Ba_;  // R + γ B_aᵀ P B_a
+  out.H.bottomRightCorner(ma, ma) = H_uu_;
+  H_uu_ldlt_.compute(out.H.bottomRightCorner(ma, ma));
+  out.K = H_uu_ldlt_.solve(out.H.bottomLeftCorner(ma, nx));
   return out;
 }
 

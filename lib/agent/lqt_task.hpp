@@ -48,6 +48,8 @@ struct LqtTask {
   std::vector<std::string> Z_names() const;
   /// Columns of B1 for the given plant input indices.
   Eigen::MatrixXd B1_columns(const std::vector<int>& inputs) const;
+  /// The same into `out` ((n+p) x inputs.size()); does not allocate.
+  void B1_columns(const std::vector<int>& inputs, Eigen::Ref<Eigen::MatrixXd> out) const;
 };
 
 /// @throws std::invalid_argument naming the unknown signal or the inconsistent size.
@@ -63,6 +65,30 @@ struct Optimum {
   bool ok() const { return dare.ok(); }
 };
 Optimum lqt_optimum(const LqtTask& task, const Eigen::MatrixXd& K_supervisor);
+
+/// lqt_optimum for many models of one task's sizes (T and B1 change, as an identified model
+/// does; the safety filter's model gain solves one every few steps), with its temporaries, its
+/// decompositions and the DARE's workspace (linalg::DareSolver) sized once: a call whose DARE
+/// ends kOk after one that did does not allocate. lqt_optimum is this with a fresh workspace, so
+/// the results are bit for bit the same.
+class LqtOptimum {
+ public:
+  /// Sized for tasks with `task`'s n, p and agent and supervisor inputs.
+  explicit LqtOptimum(const LqtTask& task);
+  /// lqt_optimum(task, K_supervisor); the result lives until the next call.
+  /// @throws std::invalid_argument for a task of other sizes than the constructor's.
+  const Optimum& operator()(const LqtTask& task, const Eigen::MatrixXd& K_supervisor);
+
+ private:
+  Eigen::Index nx_, ma_, ms_;
+  Optimum out_;
+  linalg::DareSolver dare_;
+  Eigen::MatrixXd T_eff_, Bs_, BsKs_, Ba_;  // T − B_s K_s, B1's supervisor and agent columns
+  Eigen::MatrixXd sgT_, sgBa_;              // √γ T_eff, √γ B_a
+  Eigen::MatrixXd gTtP_, gBtP_;             // γ T_effᵀ P, γ B_aᵀ P
+  Eigen::MatrixXd H_XX_, H_Xu_, H_uu_;      // H's blocks
+  Eigen::LDLT<Eigen::MatrixXd> H_uu_ldlt_;
+};
 
 /// lqt_optimum for a stated prior model of the plant instead of the true one: the task's
 /// reference, weights, γ and supervisor rows with T's plant block and B1's plant rows from
@@ -93,6 +119,9 @@ double closed_loop_radius(const LqtTask& task, const Eigen::MatrixXd& K_full);
 class ClosedLoopRadius {
  public:
   explicit ClosedLoopRadius(const LqtTask& task);
+  /// Takes `task`'s A_d and B_d (a changed model of the same sizes) instead of the
+  /// constructor's; does not allocate.
+  void set_plant(const LqtTask& task);
   double operator()(const Eigen::MatrixXd& K_full);
 
  private:
