@@ -22,6 +22,9 @@ ModelHandoff::ModelHandoff(const StageSpec& spec, const agent::LqtTask& task,
               Eigen::MatrixXd::Zero(task.n + task.p, task.m)},
       task_est_(task),
       supervisor_K_(supervisor_K),
+      optimum_(task),
+      radius_(task),
+      K_ce_(task.m, task.n + task.p),
       model_solve_(std::move(model_solve)) {
   no_excitation_ = Eigen::VectorXd::Zero(task.m);
   const auto* sherpa = std::get_if<SherpaSpec>(&spec.safety);
@@ -99,12 +102,13 @@ void ModelHandoff::offer_model_gain() {
   if (model_solve_) model_solve_(true);
   task_est_.T = imodel_.Tc;
   task_est_.B1 = imodel_.Bc;
-  const agent::Optimum ce = agent::lqt_optimum(task_est_, supervisor_K_);
+  const agent::Optimum& ce = optimum_(task_est_, supervisor_K_);
   bool offered = false;
   if (ce.ok()) {
-    const Eigen::MatrixXd K_ce = agent::full_gain(task_est_, ce.K, supervisor_K_);
-    if (K_ce.allFinite() && agent::closed_loop_radius(task_est_, K_ce) < 1.0) {
-      filter_.set_model_gain(K_ce);
+    agent::full_gain(task_est_, ce.K, supervisor_K_, K_ce_);
+    radius_.set_plant(task_est_);
+    if (K_ce_.allFinite() && radius_(K_ce_) < 1.0) {
+      filter_.set_model_gain(K_ce_);
       offered = true;
     }
   }

@@ -31,8 +31,9 @@ class ModelHandoff {
 
   /// Identifies when the stage has a safety filter, `sysid.enabled` or the model-based learner;
   /// else enabled() is false
-  /// and observe() must not be called. `model_solve` (may be empty) brackets the gain's DARE,
-  /// the one allocating part (RunOptions::model_solve).
+  /// and observe() must not be called. `model_solve` (may be empty) brackets the model gain
+  /// (RunOptions::model_solve): its DARE, which allocates at its first solve and after a failed
+  /// one (agent::LqtOptimum), not otherwise.
   ModelHandoff(const StageSpec& spec, const agent::LqtTask& task,
                const Eigen::MatrixXd& supervisor_K, safety::SafetyFilter& filter,
                std::function<void(bool)> model_solve = {});
@@ -97,6 +98,11 @@ class ModelHandoff {
   std::int64_t last_gain_step_{-1};
   agent::LqtTask task_est_;  ///< the agent's task with the identified midpoint's T, B1
   Eigen::MatrixXd supervisor_K_;
+  // The model gain's workspace, sized for the stage's task: the gain is solved for a new model
+  // every model_backup_every steps, and allocating its temporaries was most of its cost.
+  agent::LqtOptimum optimum_;
+  agent::ClosedLoopRadius radius_;
+  Eigen::MatrixXd K_ce_;  ///< m x (n+p), the full gain
   std::function<void(bool)> model_solve_;
   StageProfile* profile_{nullptr};
 };
