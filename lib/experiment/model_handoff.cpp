@@ -6,7 +6,6 @@
 #include <utility>
 
 #include "common/stopwatch.hpp"
-#include "experiment/model_prior.hpp"
 
 namespace scl::experiment {
 
@@ -59,7 +58,7 @@ ModelHandoff::Step ModelHandoff::observe(const Eigen::Ref<const Eigen::VectorXd>
   Stopwatch watch(profile_ != nullptr ? &profile_->handoff_seconds : nullptr);
   if (profile_ != nullptr) ++profile_->handoffs;
   if (have_prior_) {
-    if (intersect(prior_, identifier_->model(), combined_) > 0) ++prior_conflicts_;
+    if (intersect(prior_, prior_ends_, identifier_->model(), combined_) > 0) ++prior_conflicts_;
     hand_on(combined_);
   } else {
     hand_on(identifier_->model());
@@ -78,6 +77,7 @@ void ModelHandoff::set_prior(const sysid::UncertainModel& prior) {
       prior.B.cols() != est.B.cols() || prior.F.rows() != est.F.rows())
     throw std::invalid_argument("ModelHandoff::set_prior: sizes differ from the identifier's");
   prior_ = prior;
+  prior_ends_ = prior_ends(prior);
   combined_ = prior;
   have_prior_ = true;
   hand_on(combined_);

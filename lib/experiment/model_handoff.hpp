@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "agent/lqt_task.hpp"
+#include "experiment/model_prior.hpp"
 #include "experiment/spec.hpp"
 #include "experiment/stage_profile.hpp"
 #include "interval/interval_model.hpp"
@@ -91,6 +92,7 @@ class ModelHandoff {
   std::int64_t seen_updates_{0};
   bool have_prior_{false};
   sysid::UncertainModel prior_, combined_;
+  PriorEnds prior_ends_;  ///< prior_'s ends, for the intersection at every new model
   std::int64_t prior_conflicts_{0};
   // The model-based backup (SherpaSpec::model_backup).
   bool model_backup_{false};

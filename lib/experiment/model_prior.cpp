@@ -50,19 +50,33 @@ void fill(const CarrySpec& spec, const Eigen::MatrixXd* prev_c, const Eigen::Mat
   }
 }
 
-int intersect_matrix(const Eigen::MatrixXd& pc, const Eigen::MatrixXd& pr,
-                     const Eigen::MatrixXd& dc, const Eigen::MatrixXd& dr, Eigen::MatrixXd& c,
-                     Eigen::MatrixXd& r) {
-  // interval::next_up / next_down: std::nextafter towards ±inf without the libm call (bit for bit
-  // the same values; this runs at every solve and the call was 3 % of the default experiment).
+// A prior entry's ends, computed from its centre and radius (OnTheFly) or read (Stored).
+// interval::next_up / next_down: std::nextafter towards ±inf without the libm call (bit for bit
+// the same values; this runs at every solve and the call was 3 % of the default experiment).
+struct OnTheFly {
+  const Eigen::MatrixXd& c;
+  const Eigen::MatrixXd& r;
+  double lo(Eigen::Index i, Eigen::Index j) const { return interval::next_down(c(i, j) - r(i, j)); }
+  double hi(Eigen::Index i, Eigen::Index j) const { return interval::next_up(c(i, j) + r(i, j)); }
+};
+struct Stored {
+  const Eigen::MatrixXd& lo_;
+  const Eigen::MatrixXd& hi_;
+  double lo(Eigen::Index i, Eigen::Index j) const { return lo_(i, j); }
+  double hi(Eigen::Index i, Eigen::Index j) const { return hi_(i, j); }
+};
+
+template <class Prior>
+int intersect_matrix(const Prior& prior, const Eigen::MatrixXd& dc, const Eigen::MatrixXd& dr,
+                     Eigen::MatrixXd& c, Eigen::MatrixXd& r) {
   using interval::next_down;
   using interval::next_up;
   int conflicts = 0;
-  for (Eigen::Index j = 0; j < pc.cols(); ++j)
-    for (Eigen::Index i = 0; i < pc.rows(); ++i) {
+  for (Eigen::Index j = 0; j < dc.cols(); ++j)
+    for (Eigen::Index i = 0; i < dc.rows(); ++i) {
       // Ends rounded outward, so [lo, hi] holds the exact intersection of the two intervals.
-      const double lo = std::max(next_down(pc(i, j) - pr(i, j)), next_down(dc(i, j) - dr(i, j)));
-      const double hi = std::min(next_up(pc(i, j) + pr(i, j)), next_up(dc(i, j) + dr(i, j)));
+      const double lo = std::max(prior.lo(i, j), next_down(dc(i, j) - dr(i, j)));
+      const double hi = std::min(prior.hi(i, j), next_up(dc(i, j) + dr(i, j)));
       if (!(lo <= hi)) {
         ++conflicts;
         c(i, j) = dc(i, j);
@@ -73,6 +87,19 @@ int intersect_matrix(const Eigen::MatrixXd& pc, const Eigen::MatrixXd& pr,
       c(i, j) = mid;
       r(i, j) = next_up(std::max(hi - mid, mid - lo));
     }
+  return conflicts;
+}
+
+template <class Prior>
+int intersect_model(const sysid::UncertainModel& prior, const Prior& prior_A, const Prior& prior_B,
+                    const sysid::UncertainModel& data, sysid::UncertainModel& out) {
+  int conflicts = intersect_matrix(prior_A, data.A, data.dA, out.A, out.dA);
+  conflicts += intersect_matrix(prior_B, data.B, data.dB, out.B, out.dB);
+  // The prior's F is the stage's own reference generator, exactly.
+  out.F = prior.F;
+  out.dF = prior.dF;
+  out.valid = data.valid;
+  out.samples = data.samples;
   return conflicts;
 }
 
@@ -98,14 +125,28 @@ sysid::UncertainModel carried_prior(const CarrySpec& spec, const sysid::Uncertai
 
 int intersect(const sysid::UncertainModel& prior, const sysid::UncertainModel& data,
               sysid::UncertainModel& out) {
-  int conflicts = intersect_matrix(prior.A, prior.dA, data.A, data.dA, out.A, out.dA);
-  conflicts += intersect_matrix(prior.B, prior.dB, data.B, data.dB, out.B, out.dB);
-  // The prior's F is the stage's own reference generator, exactly.
-  out.F = prior.F;
-  out.dF = prior.dF;
-  out.valid = data.valid;
-  out.samples = data.samples;
-  return conflicts;
+  return intersect_model(prior, OnTheFly{prior.A, prior.dA}, OnTheFly{prior.B, prior.dB}, data, out);
+}
+
+PriorEnds prior_ends(const sysid::UncertainModel& prior) {
+  PriorEnds ends;
+  const auto fill_ends = [](const OnTheFly& entry, Eigen::MatrixXd& lo, Eigen::MatrixXd& hi) {
+    lo.resize(entry.c.rows(), entry.c.cols());
+    hi.resize(entry.c.rows(), entry.c.cols());
+    for (Eigen::Index j = 0; j < lo.cols(); ++j)
+      for (Eigen::Index i = 0; i < lo.rows(); ++i) {
+        lo(i, j) = entry.lo(i, j);
+        hi(i, j) = entry.hi(i, j);
+      }
+  };
+  fill_ends(OnTheFly{prior.A, prior.dA}, ends.A_lo, ends.A_hi);
+  fill_ends(OnTheFly{prior.B, prior.dB}, ends.B_lo, ends.B_hi);
+  return ends;
+}
+
+int intersect(const sysid::UncertainModel& prior, const PriorEnds& ends,
+              const sysid::UncertainModel& data, sysid::UncertainModel& out) {
+  return intersect_model(prior, Stored{ends.A_lo, ends.A_hi}, Stored{ends.B_lo, ends.B_hi}, data, out);
 }
 
 }  // namespace scl::experiment

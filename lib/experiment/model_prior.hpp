@@ -35,4 +35,17 @@ sysid::UncertainModel carried_prior(const CarrySpec& spec, const sysid::Uncertai
 int intersect(const sysid::UncertainModel& prior, const sysid::UncertainModel& data,
               sysid::UncertainModel& out);
 
+/// The prior's A and B intervals as outward-rounded ends [next_down(c − r), next_up(c + r)]: what
+/// intersect() computes of the prior at every solve, although a stage's prior does not change
+/// (the handoff intersects at every new model, i.e. nearly every step). Allocates.
+struct PriorEnds {
+  Eigen::MatrixXd A_lo, A_hi, B_lo, B_hi;
+};
+PriorEnds prior_ends(const sysid::UncertainModel& prior);
+
+/// intersect(prior, data, out) with `ends` = prior_ends(prior): the same results, bit for bit.
+/// Does not allocate.
+int intersect(const sysid::UncertainModel& prior, const PriorEnds& ends,
+              const sysid::UncertainModel& data, sysid::UncertainModel& out);
+
 }  // namespace scl::experiment

@@ -1,8 +1,10 @@
 #include "experiment/model_prior.hpp"
 
 #include <catch2/catch.hpp>
+
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include "common/rng.hpp"
 #include "experiment/environment.hpp"
@@ -182,6 +184,11 @@ TEST_CASE("prior ∩ data: contains what both contain, never wider, data wins a 
     b.dB.setConstant(0.1);
     REQUIRE(intersect(a, b, out) == 0);
     CHECK(out.valid);
+    // The prior's ends computed once (as the handoff does) give the same bits.
+    scl::sysid::UncertainModel same = out;
+    REQUIRE(intersect(a, prior_ends(a), b, same) == 0);
+    CHECK(std::memcmp(same.A.data(), out.A.data(), sizeof(double) * 16) == 0);
+    CHECK(std::memcmp(same.dA.data(), out.dA.data(), sizeof(double) * 16) == 0);
     for (Eigen::Index i = 0; i < 16; ++i) {
       CHECK(std::abs(out.A(i) - truth(i)) <= out.dA(i));
       // Outward rounding of the ends may add a few ulps of the centre.
@@ -192,6 +199,7 @@ TEST_CASE("prior ∩ data: contains what both contain, never wider, data wins a 
   // Disjoint: the prior is wrong somewhere; the data's interval is taken and counted.
   b.B(0, 0) = 2.0;
   CHECK(intersect(a, b, out) == 1);
+  CHECK(intersect(a, prior_ends(a), b, out) == 1);
   CHECK(out.B(0, 0) == 2.0);
   CHECK(out.dB(0, 0) == 0.1);
 }
