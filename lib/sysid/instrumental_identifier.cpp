@@ -6,6 +6,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "common/cpu.hpp"
 #include "sysid/small_product.hpp"
 
 namespace scl::sysid {
@@ -84,15 +85,36 @@ double inverse_rcond(const Eigen::MatrixXd& T, Eigen::MatrixXd& Tinv) {
   return 1.0 / (kappa * kappa);
 }
 
-// dst += a bᵀ (a of dst.rows(), b of dst.cols() entries): each entry dst(i, j) + b_j a_i, as
-// Eigen's column-by-column outer product computes it, without its evaluator set-up per call.
-void add_outer(Eigen::Ref<Eigen::MatrixXd> dst, const double* a, const double* b) {
-  const Eigen::Index rows = dst.rows();
-  for (Eigen::Index j = 0; j < dst.cols(); ++j) {
+// dst += a bᵀ (a of rows, b of cols entries; column j of dst at dst + j·ld): each entry
+// dst(i, j) + b_j a_i, as Eigen's column-by-column outer product computes it, without its
+// evaluator set-up per call. Elementwise, so any vector width gives the same entries.
+inline void add_outer_body(double* dst, Eigen::Index ld, Eigen::Index rows, Eigen::Index cols,
+                           const double* a, const double* b) {
+  for (Eigen::Index j = 0; j < cols; ++j) {
     const double bj = b[j];
-    double* col = dst.col(j).data();
+    double* __restrict col = dst + j * ld;
     for (Eigen::Index i = 0; i < rows; ++i) col[i] += bj * a[i];
   }
+}
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(__AVX2__)
+// The same loop compiled for AVX2 (no FMA: the target is avx2 alone), chosen at run time.
+__attribute__((target("avx2"))) void add_outer_avx2(double* dst, Eigen::Index ld,
+                                                    Eigen::Index rows, Eigen::Index cols,
+                                                    const double* a, const double* b) {
+  add_outer_body(dst, ld, rows, cols, a, b);
+}
+#define SCL_SYSID_AVX2_DISPATCH 1
+#else
+#define SCL_SYSID_AVX2_DISPATCH 0
+#endif
+
+void add_outer(Eigen::Ref<Eigen::MatrixXd> dst, const double* a, const double* b) {
+#if SCL_SYSID_AVX2_DISPATCH
+  if (cpu_has_avx2())
+    return add_outer_avx2(dst.data(), dst.outerStride(), dst.rows(), dst.cols(), a, b);
+#endif
+  add_outer_body(dst.data(), dst.outerStride(), dst.rows(), dst.cols(), a, b);
 }
 
 }  // namespace
