@@ -85,7 +85,26 @@ class Writer {
       check(H5Dwrite(set.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data),
             path + ": write dataset");
     }
-    check(set.close(), path + ": close dataset");
+    // Kept open for the attributes that describe it (open_dataset): a reopen costs a path
+    // lookup and a second close; close_datasets() closes it before the file is finished.
+    open_.insert_or_assign(path, std::move(set));
+  }
+
+  /// A dataset written before, to attach attributes to it: the one dataset() left open, else
+  /// opened (a streamed series). The returned Group closes only what it opened.
+  Group open_dataset(const Group& parent, const std::string& name) const {
+    const std::string path = parent.child(name);
+    if (const auto it = open_.find(path); it != open_.end())
+      return Group{Handle(it->second.get(), nullptr), path};
+    return Group{checked(H5Dopen2(parent.id(), name.c_str(), H5P_DEFAULT), H5Dclose,
+                         path + ": open dataset"),
+                 path};
+  }
+
+  /// Closes the datasets dataset() left open (before the file is flushed and closed).
+  void close_datasets() const {
+    for (auto& [path, set] : open_) check(set.close(), path + ": close dataset");
+    open_.clear();
   }
 
   /// The first `rows` rows of a row-major time series.
@@ -158,6 +177,7 @@ class Writer {
   Handle dcpl_;
   Handle gcpl_;
   Handle string_;
+  mutable std::map<std::string, Handle> open_;  ///< dataset path -> the dataset, still open
   mutable std::map<std::string, std::string> digests_;  ///< dataset path -> its digest
 };
 
@@ -308,18 +328,11 @@ std::vector<std::string> input_units(const std::vector<std::string>& names) {
   return units;
 }
 
-/// Opens a dataset written before, to attach attributes to it.
-Group open_dataset(const Group& parent, const std::string& name) {
-  return Group{checked(H5Dopen2(parent.id(), name.c_str(), H5P_DEFAULT), H5Dclose,
-                       parent.child(name) + ": open dataset"),
-               parent.child(name)};
-}
-
 /// `columns` and `units` (one per column) on the time series `name`.
 void describe_series(const Writer& w, const Group& parent, const std::string& name,
                      const std::vector<std::string>& columns,
                      const std::vector<std::string>& units) {
-  const Group d = open_dataset(parent, name);
+  const Group d = w.open_dataset(parent, name);
   w.attr(d, "columns", columns);
   w.attr(d, "units", units);
 }
@@ -339,8 +352,8 @@ void write_update_history(const Writer& w, const Group& stage, const StageRecord
   w.dataset(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, h.t.data());
   w.dataset(g, "status", H5T_STD_I32LE, H5T_NATIVE_INT32, {U}, h.status.data());
   w.dataset(g, "gain_error", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, h.gain_error.data());
-  w.attr(open_dataset(g, "t"), "units", std::string("s"));
-  const Group d = open_dataset(g, "status");
+  w.attr(w.open_dataset(g, "t"), "units", std::string("s"));
+  const Group d = w.open_dataset(g, "status");
   w.attr(d, "legend", status_legend());
   w.attr(d, "description",
          std::string("agent::UpdateStatus, legend[status]: 1 accepted (kernel updated); "
@@ -415,16 +428,16 @@ void write_kernel_updates(const Writer& w, const Group& stage, const StageRecord
 /// The attributes of kernel/{t,H,K,status} (per_update_matrices levels).
 void describe_kernel(const Writer& w, const Group& g, const StageRecord& s) {
   const bool matrices = s.record.per_update_matrices();
-  w.attr(open_dataset(g, "t"), "units", std::string("s"));
+  w.attr(w.open_dataset(g, "t"), "units", std::string("s"));
   if (matrices) {
-    const Group d = open_dataset(g, "H");
+    const Group d = w.open_dataset(g, "H");
     w.attr(d, "rows", s.kernel_names);
     w.attr(d, "columns", s.kernel_names);
     w.attr(d, "description",
            std::string("kernel H after each attempt, Q(Z) = Z'H Z, Z = [x; r; u_a]"));
   }
   if (matrices) {
-    const Group d = open_dataset(g, "K");
+    const Group d = w.open_dataset(g, "K");
     std::vector<std::string> columns = s.state_names;
     columns.insert(columns.end(), s.reference_names.begin(), s.reference_names.end());
     w.attr(d, "rows", s.agent_input_names);
@@ -432,7 +445,7 @@ void describe_kernel(const Writer& w, const Group& g, const StageRecord& s) {
     w.attr(d, "description", std::string("agent gain after each attempt, u_a = -K [x; r]"));
   }
   {
-    const Group d = open_dataset(g, "status");
+    const Group d = w.open_dataset(g, "status");
     w.attr(d, "legend", status_legend());
     w.attr(d, "description",
            std::string("agent::UpdateStatus, legend[status]: 1 accepted (kernel updated); "
@@ -515,13 +528,13 @@ void write_stage_body(const Writer& w, const Group& g, const StageRecord& s,
     w.dataset(g, "cost", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N}, s.cost.data());
   }
   if (series) {
-    w.attr(open_dataset(g, "t"), "units", std::string("s"));
+    w.attr(w.open_dataset(g, "t"), "units", std::string("s"));
     describe_series(w, g, "x", s.state_names, state_units(s));
     describe_series(w, g, "x_meas", s.state_names, state_units(s));
     describe_series(w, g, "r", s.reference_names, reference_units(s));
     describe_series(w, g, "u", s.input_names, input_units(s.input_names));
     describe_series(w, g, "u_agent", s.input_names, input_units(s.input_names));
-    w.attr(open_dataset(g, "cost"), "definition", std::string(kCostDefinition));
+    w.attr(w.open_dataset(g, "cost"), "definition", std::string(kCostDefinition));
   }
 
   if (streamed != nullptr && streamed->kernel != nullptr)
@@ -697,8 +710,8 @@ void write_digests(const Writer& w, const Group& root, const RunRecord& run) {
 }
 
 std::vector<unsigned char> build_file(const RunRecord& run, const std::string& name) {
-  const Writer w;
   Handle file = create_file(name, data_bytes(run) + (std::size_t{64} << 10) * (run.stages.size() + 1));
+  const Writer w;  // after the file: on an error its open datasets close first
   {
     const Group root{checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"),
                      "/"};
@@ -706,14 +719,15 @@ std::vector<unsigned char> build_file(const RunRecord& run, const std::string& n
     const Group stages = w.group(root, "stages");
     for (std::size_t i = 0; i < run.stages.size(); ++i) write_stage(w, stages, i, run.stages[i]);
     write_digests(w, root, run);
+    w.close_datasets();
   }
   return take_image(file);
 }
 
 std::vector<unsigned char> build_summary_file(const std::vector<SummaryRow>& rows,
                                               const std::string& name) {
-  const Writer w;
   Handle file = create_file(name, rows.size() * 80);
+  const Writer w;  // after the file: on an error its open datasets close first
   {
     const Group root{checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"), "/"};
     const auto n = static_cast<hsize_t>(rows.size());
@@ -788,6 +802,7 @@ std::vector<unsigned char> build_summary_file(const std::vector<SummaryRow>& row
               "/config: write dataset");
       check(set.close(), "/config: close dataset");
     }
+    w.close_datasets();
   }
   return take_image(file);
 }
@@ -1199,6 +1214,7 @@ class ResultStream::Impl {
       }
       const StreamedGroups groups{st.series ? &st.kernel : nullptr, &st.safety, &st.sysid};
       write_stage_body(*writer_, st.group, rec, &groups);
+      writer_->close_datasets();
       stage_.reset();
     });
   }
@@ -1207,6 +1223,7 @@ class ResultStream::Impl {
     guarded([&] {
       write_root_attributes(*writer_, root_, run);
       write_digests(*writer_, root_, run);
+      writer_->close_datasets();
       stages_ = Group{};
       root_ = Group{};
       check(file_.close(), "close file");
@@ -1283,8 +1300,8 @@ class ResultStream::Impl {
       stage_.reset();
       stages_ = Group{};
       root_ = Group{};
+      writer_.reset();  // its open datasets before the file
       file_.close();
-      writer_.reset();
     } catch (...) {
     }
     if (fd_ >= 0) ::close(fd_);
