@@ -86,8 +86,11 @@ class DigestThread {
     return true;
   }
 
-  /// Waits for every queued digest and moves them into `out` (path -> digest).
+  /// Waits for every queued digest and moves them into `out` (path -> digest). The calling
+  /// thread digests what the thread has not started: no slower than one thread when the
+  /// second core is busy.
   void collect(std::map<std::string, std::string>& out) {
+    if (thread_.joinable()) work();
     stop();
     for (auto& [path, digest] : done_) out.insert_or_assign(path, std::move(digest));
     done_.clear();
@@ -103,10 +106,17 @@ class DigestThread {
   };
 
   void loop() {
+    do {
+      std::unique_lock<std::mutex> lock(mutex_);
+      wake_.wait(lock, [&] { return closing_ || !jobs_.empty(); });
+    } while (work());
+  }
+
+  /// Digests queued jobs until the queue is empty; false when it was closing then.
+  bool work() {
     std::unique_lock<std::mutex> lock(mutex_);
     for (;;) {
-      wake_.wait(lock, [&] { return closing_ || !jobs_.empty(); });
-      if (jobs_.empty()) return;  // closing, nothing left
+      if (jobs_.empty()) return !closing_;
       Job job = std::move(jobs_.front());
       jobs_.pop_front();
       lock.unlock();

@@ -615,6 +615,44 @@ TEST_CASE("a ResultStream writes write_hdf5's values and data_sha256, in any blo
   CHECK(temporaries(dir.path).empty());
 }
 
+TEST_CASE("write_hdf5's digests of long series (its second thread) are those of the file", "[io]") {
+  // Series of >= 16 KiB are digested on write_hdf5's digest thread, the rest on the caller's:
+  // data_sha256 must still be the file's (verify_result re-reads every dataset) and the
+  // streamed file's, and the bytes the same from one write to the next.
+  const TempDir dir("long");
+  RunRecord run = make_record();
+  StageRecord& a = run.stages[0];
+  const Eigen::Index rows = 5000;  // x: 5000 x 2 doubles, 80 KB
+  a.steps = rows;
+  a.t.resize(rows);
+  a.episode.resize(rows);
+  a.cost.resize(rows);
+  a.x.resize(rows, 2);
+  a.x_meas.resize(rows, 2);
+  a.r.resize(rows, 1);
+  a.u.resize(rows, 2);
+  a.u_agent.resize(rows, 2);
+  for (Eigen::Index k = 0; k < rows; ++k) {
+    a.t(k) = 0.01 * static_cast<double>(k);
+    a.episode(k) = static_cast<int>(k / 100);
+    a.cost(k) = 1.0 / static_cast<double>(k + 1);
+    for (int j = 0; j < 2; ++j) {
+      a.x(k, j) = std::sin(0.001 * static_cast<double>(k) + j);
+      a.x_meas(k, j) = a.x(k, j) + 0.5;
+      a.u(k, j) = -a.x(k, j);
+      a.u_agent(k, j) = -a.x(k, j) - 0.5;
+    }
+    a.r(k, 0) = 1000.0 + static_cast<double>(k);
+  }
+  write_hdf5(run, dir.file("a.h5"));
+  write_hdf5(run, dir.file("b.h5"));
+  CHECK(verify_result(dir.file("a.h5")).empty());
+  CHECK(slurp(dir.file("a.h5")) == slurp(dir.file("b.h5")));
+  stream_record(run, dir.file("s.h5"), 1000, 0);
+  CHECK(read_summary(dir.file("s.h5")).data_sha256 == read_summary(dir.file("a.h5")).data_sha256);
+  CHECK(temporaries(dir.path).empty());
+}
+
 TEST_CASE("write_hdf5 is deterministic", "[io]") {
   const TempDir dir("determinism");
   const RunRecord run = make_record();
