@@ -8,6 +8,7 @@
 #include <cerrno>
 #include <cstdio>
 #include <condition_variable>
+#include <cstdlib>
 #include <cstring>
 #include <deque>
 #include <exception>
@@ -15,6 +16,7 @@
 #include <initializer_list>
 #include <limits>
 #include <map>
+#include <memory>
 #include <optional>
 #include <system_error>
 #include <thread>
@@ -783,8 +785,64 @@ std::size_t data_bytes(const RunRecord& run) {
   return bytes;
 }
 
-/// Creates the file in memory; `increment` is the image's growth step.
-Handle create_file(const std::string& name, std::size_t increment) {
+/// The memory of a file in memory: the core driver allocates and grows it through file image
+/// callbacks, so the finished file is written from it. (H5Fget_file_image copied all of it into
+/// a zeroed buffer first: ~8 % of write_hdf5's time for a 2.4 MB file.)
+class FileImage {
+ public:
+  FileImage() = default;
+  FileImage(const FileImage&) = delete;
+  FileImage& operator=(const FileImage&) = delete;
+  ~FileImage() { std::free(mem_); }
+
+  /// The file's bytes (after take_image).
+  const void* data() const { return mem_; }
+  std::size_t size() const { return size_; }
+
+  /// Callbacks for H5Pset_file_image_callbacks; this object must outlive the file.
+  H5FD_file_image_callbacks_t callbacks() {
+    H5FD_file_image_callbacks_t c{};
+    c.image_malloc = [](std::size_t size, H5FD_file_image_op_t, void* udata) -> void* {
+      return static_cast<FileImage*>(udata)->resize(nullptr, size);
+    };
+    c.image_memcpy = [](void* dest, const void* src, std::size_t size, H5FD_file_image_op_t,
+                        void*) -> void* { return std::memcpy(dest, src, size); };
+    c.image_realloc = [](void* ptr, std::size_t size, H5FD_file_image_op_t, void* udata) -> void* {
+      return static_cast<FileImage*>(udata)->resize(ptr, size);
+    };
+    c.image_free = [](void* ptr, H5FD_file_image_op_t, void* udata) -> herr_t {
+      if (ptr != static_cast<FileImage*>(udata)->mem_) std::free(ptr);  // ours is kept: the file
+      return 0;
+    };
+    c.udata_copy = [](void* udata) { return udata; };  // property list copies share this object
+    c.udata_free = [](void*) -> herr_t { return 0; };
+    c.udata = this;
+    return c;
+  }
+
+  /// After the file's last write: its bytes are the first `size` of the memory.
+  void set_size(std::size_t size) {
+    if (size > capacity_) detail::fail("file image larger than its memory");
+    size_ = size;
+  }
+
+ private:
+  void* resize(void* ptr, std::size_t size) {
+    if (ptr != nullptr && ptr != mem_) return std::realloc(ptr, size);  // not the file's memory
+    void* p = std::realloc(mem_, size);
+    if (p == nullptr) return nullptr;  // mem_ unchanged, libhdf5 reports the failure
+    mem_ = p;
+    capacity_ = size;
+    return p;
+  }
+
+  void* mem_{nullptr};
+  std::size_t capacity_{0};
+  std::size_t size_{0};
+};
+
+/// Creates the file in memory, in `image`; `increment` is the image's growth step.
+Handle create_file(const std::string& name, std::size_t increment, FileImage& image) {
   Handle fcpl = checked(H5Pcreate(H5P_FILE_CREATE), H5Pclose, "create file creation property list");
   check(H5Pset_obj_track_times(fcpl.get(), false), "disable root group timestamps");
   Handle fapl = checked(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "create file access property list");
@@ -792,21 +850,23 @@ Handle create_file(const std::string& name, std::size_t increment) {
   constexpr std::size_t kMiB = std::size_t{1} << 20;
   increment = std::max(kMiB, (increment + kMiB - 1) / kMiB * kMiB);
   check(H5Pset_fapl_core(fapl.get(), increment, /*backing_store=*/false), "set in-memory file driver");
+  H5FD_file_image_callbacks_t callbacks = image.callbacks();
+  check(H5Pset_file_image_callbacks(fapl.get(), &callbacks), "set file image callbacks");
   return checked(H5Fcreate(name.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose,
                  "create file");
 }
 
-/// The image of the finished file; closes it. Without the explicit flush libhdf5 1.10.8 returns
-/// an image whose superblock still has the end-of-file address of before the last objects (not
-/// readable); after it, the image equals the file a close would leave.
-std::vector<unsigned char> take_image(Handle& file) {
+/// Finishes the file in `image` and closes it. Without the explicit flush libhdf5 1.10.8 leaves
+/// a superblock that still has the end-of-file address of before the last objects (not
+/// readable); after it, the memory holds the file a close would leave, and its size is the one
+/// H5Fget_file_image reports. (H5Fget_file_image would also clear the superblock's status flags,
+/// which superblocks of version 0, those of the default format bounds written here, do not have.)
+void take_image(Handle& file, FileImage& image) {
   check(H5Fflush(file.get(), H5F_SCOPE_GLOBAL), "flush file");
   const ssize_t size = H5Fget_file_image(file.get(), nullptr, 0);
   if (size < 0) detail::fail("get file image size");
-  std::vector<unsigned char> image(static_cast<std::size_t>(size));
-  if (H5Fget_file_image(file.get(), image.data(), image.size()) != size) detail::fail("get file image");
   check(file.close(), "close file");
-  return image;
+  image.set_size(static_cast<std::size_t>(size));
 }
 
 void write_stage(const Writer& w, const Group& stages, std::size_t i, const StageRecord& s) {
@@ -835,8 +895,9 @@ void write_digests(const Writer& w, const Group& root, const RunRecord& run) {
   w.attr(root, "data_sha256", w.data_digest());
 }
 
-std::vector<unsigned char> build_file(const RunRecord& run, const std::string& name) {
-  Handle file = create_file(name, data_bytes(run) + (std::size_t{64} << 10) * (run.stages.size() + 1));
+std::unique_ptr<FileImage> build_file(const RunRecord& run, const std::string& name) {
+  auto image = std::make_unique<FileImage>();  // first: freed after the file is closed
+  Handle file = create_file(name, data_bytes(run) + (std::size_t{64} << 10) * (run.stages.size() + 1), *image);
   const Writer w;  // after the file: on an error its open datasets close first
   {
     const Group root{checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"),
@@ -847,12 +908,14 @@ std::vector<unsigned char> build_file(const RunRecord& run, const std::string& n
     write_digests(w, root, run);
     w.finish_datasets();
   }
-  return take_image(file);
+  take_image(file, *image);
+  return image;
 }
 
-std::vector<unsigned char> build_summary_file(const std::vector<SummaryRow>& rows,
+std::unique_ptr<FileImage> build_summary_file(const std::vector<SummaryRow>& rows,
                                               const std::string& name) {
-  Handle file = create_file(name, rows.size() * 80);
+  auto image = std::make_unique<FileImage>();  // first: freed after the file is closed
+  Handle file = create_file(name, rows.size() * 80, *image);
   const Writer w;  // after the file: on an error its open datasets close first
   {
     const Group root{checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"), "/"};
@@ -930,7 +993,8 @@ std::vector<unsigned char> build_summary_file(const std::vector<SummaryRow>& row
     }
     w.finish_datasets();
   }
-  return take_image(file);
+  take_image(file, *image);
+  return image;
 }
 
 /// Builds the image with `build(name)` and writes it atomically to `path`.
@@ -938,7 +1002,7 @@ template <class Build>
 void write_atomically(const std::string& path, Build&& build) {
   // Held through the rename, so two writers of one path (same temporary) cannot interleave.
   const std::lock_guard<std::mutex> lock(detail::library_mutex());
-  std::vector<unsigned char> image;
+  std::unique_ptr<FileImage> image;
   try {
     const detail::SilenceErrors silence;
     // Not `path` itself: H5Fcreate first opens an existing file of that name without truncation,
@@ -948,7 +1012,7 @@ void write_atomically(const std::string& path, Build&& build) {
   } catch (const detail::Hdf5Error& e) {
     throw RunError(fmt::format("{}: cannot write result: {}", path, e.what()));
   }
-  detail::write_file_atomically(path, image.data(), image.size(), "result");
+  detail::write_file_atomically(path, image->data(), image->size(), "result");
 }
 
 }  // namespace
