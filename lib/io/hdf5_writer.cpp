@@ -850,6 +850,9 @@ Handle create_file(const std::string& name, std::size_t increment, FileImage& im
   constexpr std::size_t kMiB = std::size_t{1} << 20;
   increment = std::max(kMiB, (increment + kMiB - 1) / kMiB * kMiB);
   check(H5Pset_fapl_core(fapl.get(), increment, /*backing_store=*/false), "set in-memory file driver");
+  // No sieve buffer: in memory it only adds a copy of every small dataset's bytes (and its
+  // flush) to the one into the image (-4.5 % of libhdf5's instructions of a write; same bytes).
+  check(H5Pset_sieve_buf_size(fapl.get(), 0), "disable sieve buffer");
   H5FD_file_image_callbacks_t callbacks = image.callbacks();
   check(H5Pset_file_image_callbacks(fapl.get(), &callbacks), "set file image callbacks");
   return checked(H5Fcreate(name.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose,
