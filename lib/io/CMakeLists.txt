@@ -3,4 +3,4 @@
 # does not link scl_experiment (which may link scl_io).
 add_library(scl_io hdf5_writer.cpp summary_table.cpp hdf5_summary.cpp hdf5_handle.cpp atomic_file.cpp run_pack.cpp)
 add_library(scl::io ALIAS scl_io)
-target_link_libraries(scl_io PUBLIC scl::common PRIVATE HDF5::HDF5 ZLIB::ZLIB fmt::fmt Threads::Threads)
+target_link_libraries(scl_io PUBLIC scl::common PRIVATE HDF5::HDF5 ZLIB::ZLIB fmt::fmt)

@@ -7,11 +7,8 @@
 #include <algorithm>
 #include <cerrno>
 #include <cstdio>
-#include <condition_variable>
 #include <cstdlib>
 #include <cstring>
-#include <deque>
-#include <exception>
 #include <filesystem>
 #include <initializer_list>
 #include <limits>
@@ -19,8 +16,6 @@
 #include <memory>
 #include <optional>
 #include <system_error>
-#include <thread>
-#include <utility>
 #include <vector>
 
 #include "agent/q_learner.hpp"  // UpdateStatus, for kernel/status's legend (header only)
@@ -51,114 +46,6 @@ struct Group {
   }
 };
 
-/// Data that outlives the Writer (the record's own arrays, not a temporary of the caller): its
-/// digest may be computed after dataset() returns (DigestThread).
-constexpr bool kLasting = true;
-
-/// Dataset digests computed on a second thread while libhdf5 builds the file: SHA-256 (~1.7 GB/s
-/// with SHA-NI) of the series was a quarter of write_hdf5's time, and libhdf5's metadata work on
-/// the calling thread does not need it. One pass over each dataset's bytes, as before; started
-/// at the first job, so a small file never starts a thread.
-class DigestThread {
- public:
-  DigestThread() = default;
-  DigestThread(const DigestThread&) = delete;
-  DigestThread& operator=(const DigestThread&) = delete;
-  ~DigestThread() { stop(); }
-
-  /// Queues the digest of `bytes` at `data` (read later: it must stay valid until collect()).
-  /// False when no thread could be started: the caller digests it itself.
-  bool add(const std::string& path, std::initializer_list<hsize_t> dims, const void* data,
-           std::size_t bytes) {
-    if (!thread_.joinable()) {
-      if (failed_start_) return false;
-      try {
-        closing_ = false;
-        thread_ = std::thread([this] { loop(); });
-      } catch (const std::system_error&) {  // EAGAIN: no threads left; not a write error
-        failed_start_ = true;
-        return false;
-      }
-    }
-    {
-      const std::lock_guard<std::mutex> lock(mutex_);
-      jobs_.push_back(Job{path, std::vector<hsize_t>(dims), data, bytes});
-    }
-    wake_.notify_one();
-    return true;
-  }
-
-  /// Waits for every queued digest and moves them into `out` (path -> digest). The calling
-  /// thread digests what the thread has not started: no slower than one thread when the
-  /// second core is busy.
-  void collect(std::map<std::string, std::string>& out) {
-    if (thread_.joinable()) work();
-    stop();
-    for (auto& [path, digest] : done_) out.insert_or_assign(path, std::move(digest));
-    done_.clear();
-    if (error_) std::rethrow_exception(std::exchange(error_, nullptr));
-  }
-
- private:
-  struct Job {
-    std::string path;
-    std::vector<hsize_t> dims;
-    const void* data;
-    std::size_t bytes;
-  };
-
-  void loop() {
-    do {
-      std::unique_lock<std::mutex> lock(mutex_);
-      wake_.wait(lock, [&] { return closing_ || !jobs_.empty(); });
-    } while (work());
-  }
-
-  /// Digests queued jobs until the queue is empty; false when it was closing then.
-  bool work() {
-    std::unique_lock<std::mutex> lock(mutex_);
-    for (;;) {
-      if (jobs_.empty()) return !closing_;
-      Job job = std::move(jobs_.front());
-      jobs_.pop_front();
-      lock.unlock();
-      std::string digest;
-      std::exception_ptr error;
-      try {
-        digest = detail::dataset_digest(job.dims.data(), job.dims.size(), job.data, job.bytes);
-      } catch (...) {  // std::bad_alloc of the hex text
-        error = std::current_exception();
-      }
-      lock.lock();
-      if (error) {
-        if (!error_) error_ = error;
-      } else {
-        done_.insert_or_assign(std::move(job.path), std::move(digest));
-      }
-    }
-  }
-
-  /// Lets the thread finish the queue and joins it (nothing to do without one).
-  void stop() noexcept {
-    if (!thread_.joinable()) return;
-    {
-      const std::lock_guard<std::mutex> lock(mutex_);
-      closing_ = true;
-    }
-    wake_.notify_one();
-    thread_.join();
-  }
-
-  std::mutex mutex_;
-  std::condition_variable wake_;
-  std::deque<Job> jobs_;                       ///< guarded by mutex_
-  std::map<std::string, std::string> done_;    ///< guarded by mutex_ while the thread runs
-  std::exception_ptr error_;                   ///< likewise
-  bool closing_{false};                        ///< likewise
-  bool failed_start_{false};
-  std::thread thread_;
-};
-
 /// Creation state shared by every object of one file: property lists that switch object
 /// timestamps off (so the bytes depend on the record only) and the variable-length UTF-8 string
 /// type.
@@ -184,10 +71,9 @@ class Writer {
   }
 
   /// Writes a dataset of shape `dims` from contiguous row-major `data`; with a zero extent
-  /// nothing is transferred and `data` may be null. `lasting` (kLasting): `data` stays valid
-  /// until data_digest() or finish_datasets(), so a large one is digested on the DigestThread.
+  /// nothing is transferred and `data` may be null.
   void dataset(const Group& parent, const std::string& name, hid_t file_type, hid_t mem_type,
-               std::initializer_list<hsize_t> dims, const void* data, bool lasting = false) const {
+               std::initializer_list<hsize_t> dims, const void* data) const {
     const std::string path = parent.child(name);
     Handle space = checked(H5Screate_simple(static_cast<int>(dims.size()), dims.begin(), nullptr),
                            H5Sclose, path + ": create dataspace");
@@ -196,9 +82,8 @@ class Writer {
                          H5Dclose, path + ": create dataset");
     hsize_t count = 1;
     for (hsize_t d : dims) count *= d;
-    const std::size_t bytes = count * H5Tget_size(mem_type);
-    if (!(lasting && bytes >= kThreadedDigestBytes && digest_thread_.add(path, dims, data, bytes)))
-      digests_[path] = detail::dataset_digest(dims.begin(), dims.size(), data, bytes);
+    digests_[path] = detail::dataset_digest(dims.begin(), dims.size(), data,
+                                            count * H5Tget_size(mem_type));
     if (count > 0) {
       check(H5Dwrite(set.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data),
             path + ": write dataset");
@@ -219,11 +104,8 @@ class Writer {
                  path};
   }
 
-  /// Finishes what dataset() left in progress: waits for the digests of the DigestThread and
-  /// closes the datasets left open (before the file is flushed and closed; before a lasting
-  /// dataset's data goes away).
+  /// Closes the datasets dataset() left open (before the file is flushed and closed).
   void finish_datasets() const {
-    digest_thread_.collect(digests_);
     for (auto& [path, set] : open_) check(set.close(), path + ": close dataset");
     open_.clear();
   }
@@ -232,7 +114,7 @@ class Writer {
   void series(const Group& parent, const std::string& name, const RowMatrix& m,
               std::int64_t rows) const {
     dataset(parent, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
-            {static_cast<hsize_t>(rows), static_cast<hsize_t>(m.cols())}, m.data(), kLasting);
+            {static_cast<hsize_t>(rows), static_cast<hsize_t>(m.cols())}, m.data());
   }
 
   /// A column-major Eigen matrix stored row-major, i.e. as written on paper.
@@ -253,10 +135,7 @@ class Writer {
   }
 
   /// data_sha256: the digest of every dataset written so far (detail::combine_digests).
-  std::string data_digest() const {
-    digest_thread_.collect(digests_);
-    return detail::combine_digests(digests_);
-  }
+  std::string data_digest() const { return detail::combine_digests(digests_); }
   /// The digest of a dataset written by other means (StreamedDataset).
   void set_digest(const std::string& path, std::string digest) const {
     digests_[path] = std::move(digest);
@@ -303,10 +182,6 @@ class Writer {
   Handle string_;
   mutable std::map<std::string, Handle> open_;  ///< dataset path -> the dataset, still open
   mutable std::map<std::string, std::string> digests_;  ///< dataset path -> its digest
-  /// Last: destroyed (joined) first, while everything its jobs read is still there.
-  mutable DigestThread digest_thread_;
-  /// Below this a digest costs less than handing it over (~8 us of SHA-256).
-  static constexpr std::size_t kThreadedDigestBytes = std::size_t{16} << 10;
 };
 
 /// strerror text, thread-safe (the sweep writes from several threads).
@@ -477,9 +352,9 @@ void write_update_history(const Writer& w, const Group& stage, const StageRecord
   const Group g = w.group(stage, "kernel");
   const auto& h = s.history;
   const auto U = static_cast<hsize_t>(h.t.size());
-  w.dataset(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, h.t.data(), kLasting);
-  w.dataset(g, "status", H5T_STD_I32LE, H5T_NATIVE_INT32, {U}, h.status.data(), kLasting);
-  w.dataset(g, "gain_error", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, h.gain_error.data(), kLasting);
+  w.dataset(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, h.t.data());
+  w.dataset(g, "status", H5T_STD_I32LE, H5T_NATIVE_INT32, {U}, h.status.data());
+  w.dataset(g, "gain_error", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, h.gain_error.data());
   w.attr(w.open_dataset(g, "t"), "units", std::string("s"));
   const Group d = w.open_dataset(g, "status");
   w.attr(d, "legend", status_legend());
@@ -646,14 +521,14 @@ void write_stage_body(const Writer& w, const Group& g, const StageRecord& s,
   const std::int64_t rows = s.record.rows(s.steps);
   const auto N = static_cast<hsize_t>(rows);
   if (series && streamed == nullptr) {
-    w.dataset(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N}, s.t.data(), kLasting);
-    w.dataset(g, "episode", H5T_STD_I32LE, H5T_NATIVE_INT, {N}, s.episode.data(), kLasting);
+    w.dataset(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N}, s.t.data());
+    w.dataset(g, "episode", H5T_STD_I32LE, H5T_NATIVE_INT, {N}, s.episode.data());
     w.series(g, "x", s.x, rows);
     w.series(g, "x_meas", s.x_meas, rows);
     w.series(g, "r", s.r, rows);
     w.series(g, "u", s.u, rows);
     w.series(g, "u_agent", s.u_agent, rows);
-    w.dataset(g, "cost", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N}, s.cost.data(), kLasting);
+    w.dataset(g, "cost", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N}, s.cost.data());
   }
   if (series) {
     w.attr(w.open_dataset(g, "t"), "units", std::string("s"));
@@ -714,10 +589,10 @@ void write_stage_body(const Writer& w, const Group& g, const StageRecord& s,
     const auto P = static_cast<hsize_t>(s.sysid_names.size());
     w.attr(sysid, "parameter_names", s.sysid_names);
     if (series && streamed == nullptr) {
-      w.dataset(sysid, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S}, s.sysid_t.data(), kLasting);
-      w.dataset(sysid, "estimate", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S, P}, s.sysid_estimate.data(), kLasting);
-      w.dataset(sysid, "bound", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S, P}, s.sysid_bound.data(), kLasting);
-      w.dataset(sysid, "coverage", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S}, s.sysid_coverage.data(), kLasting);
+      w.dataset(sysid, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S}, s.sysid_t.data());
+      w.dataset(sysid, "estimate", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S, P}, s.sysid_estimate.data());
+      w.dataset(sysid, "bound", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S, P}, s.sysid_bound.data());
+      w.dataset(sysid, "coverage", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {S}, s.sysid_coverage.data());
     }
     if (s.record.level != experiment::RecordLevel::kFull && s.final_model.valid) {
       // The identifier's last model, in the layout of estimate/bound's rows (full files have
@@ -744,20 +619,20 @@ void write_safety_series(const Writer& w, const Group& safety, const StageRecord
   {
     const std::vector<std::int8_t> inactive(s.safety_mode.empty() ? N : 0, std::int8_t{-1});
     const std::int8_t* mode = s.safety_mode.empty() ? inactive.data() : s.safety_mode.data();
-    w.dataset(safety, "mode", H5T_STD_I8LE, H5T_NATIVE_INT8, {N}, mode, !s.safety_mode.empty());
+    w.dataset(safety, "mode", H5T_STD_I8LE, H5T_NATIVE_INT8, {N}, mode);
     const auto r = static_cast<hsize_t>(s.restricted_names.size());
     const bool have = s.sss_lower.rows() >= rows && s.sss_lower.cols() == static_cast<Eigen::Index>(r);
-    w.dataset(safety, "sss_lower", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N, have ? r : 0}, have ? s.sss_lower.data() : nullptr, have);
-    w.dataset(safety, "sss_upper", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N, have ? r : 0}, have ? s.sss_upper.data() : nullptr, have);
+    w.dataset(safety, "sss_lower", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N, have ? r : 0}, have ? s.sss_lower.data() : nullptr);
+    w.dataset(safety, "sss_upper", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N, have ? r : 0}, have ? s.sss_upper.data() : nullptr);
     const bool steps_ok = s.backup_steps_left.size() >= static_cast<std::size_t>(rows);
     const std::vector<std::int32_t> none(steps_ok ? 0 : N, 0);
-    w.dataset(safety, "backup_steps_left", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.backup_steps_left.data() : none.data(), steps_ok);
-    w.dataset(safety, "candidates_tried", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.candidates_tried.data() : none.data(), steps_ok);
-    w.dataset(safety, "backup_index", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.backup_index.data() : none.data(), steps_ok);
+    w.dataset(safety, "backup_steps_left", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.backup_steps_left.data() : none.data());
+    w.dataset(safety, "candidates_tried", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.candidates_tried.data() : none.data());
+    w.dataset(safety, "backup_index", H5T_STD_I32LE, H5T_NATIVE_INT32, {N}, steps_ok ? s.backup_index.data() : none.data());
     const bool source_ok = s.backup_source.size() >= static_cast<std::size_t>(rows);
     const std::vector<std::int8_t> no_source(source_ok ? 0 : N, std::int8_t{0});
     w.dataset(safety, "backup_source", H5T_STD_I8LE, H5T_NATIVE_INT8, {N},
-              source_ok ? s.backup_source.data() : no_source.data(), source_ok);
+              source_ok ? s.backup_source.data() : no_source.data());
   }
 }
 

@@ -615,10 +615,11 @@ TEST_CASE("a ResultStream writes write_hdf5's values and data_sha256, in any blo
   CHECK(temporaries(dir.path).empty());
 }
 
-TEST_CASE("write_hdf5's digests of long series (its second thread) are those of the file", "[io]") {
-  // Series of >= 16 KiB are digested on write_hdf5's digest thread, the rest on the caller's:
-  // data_sha256 must still be the file's (verify_result re-reads every dataset) and the
-  // streamed file's, and the bytes the same from one write to the next.
+TEST_CASE("write_hdf5's long series read back as written", "[io]") {
+  // Series of many rows (beyond make_record's few) through the in-memory file's settings (no
+  // sieve buffer, the image written from the core driver's memory): data_sha256, of the record's
+  // bytes, must be the file's (verify_result re-reads every dataset) and the streamed file's,
+  // and the bytes the same from one write to the next.
   const TempDir dir("long");
   RunRecord run = make_record();
   StageRecord& a = run.stages[0];
