@@ -7,13 +7,16 @@
 #include <algorithm>
 #include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <initializer_list>
 #include <limits>
 #include <map>
+#include <memory>
 #include <optional>
 #include <system_error>
+#include <vector>
 
 #include "agent/q_learner.hpp"  // UpdateStatus, for kernel/status's legend (header only)
 #include "common/error.hpp"
@@ -85,7 +88,26 @@ class Writer {
       check(H5Dwrite(set.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data),
             path + ": write dataset");
     }
-    check(set.close(), path + ": close dataset");
+    // Kept open for the attributes that describe it (open_dataset): a reopen costs a path
+    // lookup and a second close; finish_datasets() closes it before the file is finished.
+    open_.insert_or_assign(path, std::move(set));
+  }
+
+  /// A dataset written before, to attach attributes to it: the one dataset() left open, else
+  /// opened (a streamed series). The returned Group closes only what it opened.
+  Group open_dataset(const Group& parent, const std::string& name) const {
+    const std::string path = parent.child(name);
+    if (const auto it = open_.find(path); it != open_.end())
+      return Group{Handle(it->second.get(), nullptr), path};
+    return Group{checked(H5Dopen2(parent.id(), name.c_str(), H5P_DEFAULT), H5Dclose,
+                         path + ": open dataset"),
+                 path};
+  }
+
+  /// Closes the datasets dataset() left open (before the file is flushed and closed).
+  void finish_datasets() const {
+    for (auto& [path, set] : open_) check(set.close(), path + ": close dataset");
+    open_.clear();
   }
 
   /// The first `rows` rows of a row-major time series.
@@ -158,6 +180,7 @@ class Writer {
   Handle dcpl_;
   Handle gcpl_;
   Handle string_;
+  mutable std::map<std::string, Handle> open_;  ///< dataset path -> the dataset, still open
   mutable std::map<std::string, std::string> digests_;  ///< dataset path -> its digest
 };
 
@@ -308,18 +331,11 @@ std::vector<std::string> input_units(const std::vector<std::string>& names) {
   return units;
 }
 
-/// Opens a dataset written before, to attach attributes to it.
-Group open_dataset(const Group& parent, const std::string& name) {
-  return Group{checked(H5Dopen2(parent.id(), name.c_str(), H5P_DEFAULT), H5Dclose,
-                       parent.child(name) + ": open dataset"),
-               parent.child(name)};
-}
-
 /// `columns` and `units` (one per column) on the time series `name`.
 void describe_series(const Writer& w, const Group& parent, const std::string& name,
                      const std::vector<std::string>& columns,
                      const std::vector<std::string>& units) {
-  const Group d = open_dataset(parent, name);
+  const Group d = w.open_dataset(parent, name);
   w.attr(d, "columns", columns);
   w.attr(d, "units", units);
 }
@@ -339,8 +355,8 @@ void write_update_history(const Writer& w, const Group& stage, const StageRecord
   w.dataset(g, "t", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, h.t.data());
   w.dataset(g, "status", H5T_STD_I32LE, H5T_NATIVE_INT32, {U}, h.status.data());
   w.dataset(g, "gain_error", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {U}, h.gain_error.data());
-  w.attr(open_dataset(g, "t"), "units", std::string("s"));
-  const Group d = open_dataset(g, "status");
+  w.attr(w.open_dataset(g, "t"), "units", std::string("s"));
+  const Group d = w.open_dataset(g, "status");
   w.attr(d, "legend", status_legend());
   w.attr(d, "description",
          std::string("agent::UpdateStatus, legend[status]: 1 accepted (kernel updated); "
@@ -415,16 +431,16 @@ void write_kernel_updates(const Writer& w, const Group& stage, const StageRecord
 /// The attributes of kernel/{t,H,K,status} (per_update_matrices levels).
 void describe_kernel(const Writer& w, const Group& g, const StageRecord& s) {
   const bool matrices = s.record.per_update_matrices();
-  w.attr(open_dataset(g, "t"), "units", std::string("s"));
+  w.attr(w.open_dataset(g, "t"), "units", std::string("s"));
   if (matrices) {
-    const Group d = open_dataset(g, "H");
+    const Group d = w.open_dataset(g, "H");
     w.attr(d, "rows", s.kernel_names);
     w.attr(d, "columns", s.kernel_names);
     w.attr(d, "description",
            std::string("kernel H after each attempt, Q(Z) = Z'H Z, Z = [x; r; u_a]"));
   }
   if (matrices) {
-    const Group d = open_dataset(g, "K");
+    const Group d = w.open_dataset(g, "K");
     std::vector<std::string> columns = s.state_names;
     columns.insert(columns.end(), s.reference_names.begin(), s.reference_names.end());
     w.attr(d, "rows", s.agent_input_names);
@@ -432,7 +448,7 @@ void describe_kernel(const Writer& w, const Group& g, const StageRecord& s) {
     w.attr(d, "description", std::string("agent gain after each attempt, u_a = -K [x; r]"));
   }
   {
-    const Group d = open_dataset(g, "status");
+    const Group d = w.open_dataset(g, "status");
     w.attr(d, "legend", status_legend());
     w.attr(d, "description",
            std::string("agent::UpdateStatus, legend[status]: 1 accepted (kernel updated); "
@@ -515,13 +531,13 @@ void write_stage_body(const Writer& w, const Group& g, const StageRecord& s,
     w.dataset(g, "cost", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {N}, s.cost.data());
   }
   if (series) {
-    w.attr(open_dataset(g, "t"), "units", std::string("s"));
+    w.attr(w.open_dataset(g, "t"), "units", std::string("s"));
     describe_series(w, g, "x", s.state_names, state_units(s));
     describe_series(w, g, "x_meas", s.state_names, state_units(s));
     describe_series(w, g, "r", s.reference_names, reference_units(s));
     describe_series(w, g, "u", s.input_names, input_units(s.input_names));
     describe_series(w, g, "u_agent", s.input_names, input_units(s.input_names));
-    w.attr(open_dataset(g, "cost"), "definition", std::string(kCostDefinition));
+    w.attr(w.open_dataset(g, "cost"), "definition", std::string(kCostDefinition));
   }
 
   if (streamed != nullptr && streamed->kernel != nullptr)
@@ -644,8 +660,64 @@ std::size_t data_bytes(const RunRecord& run) {
   return bytes;
 }
 
-/// Creates the file in memory; `increment` is the image's growth step.
-Handle create_file(const std::string& name, std::size_t increment) {
+/// The memory of a file in memory: the core driver allocates and grows it through file image
+/// callbacks, so the finished file is written from it. (H5Fget_file_image copied all of it into
+/// a zeroed buffer first: ~8 % of write_hdf5's time for a 2.4 MB file.)
+class FileImage {
+ public:
+  FileImage() = default;
+  FileImage(const FileImage&) = delete;
+  FileImage& operator=(const FileImage&) = delete;
+  ~FileImage() { std::free(mem_); }
+
+  /// The file's bytes (after take_image).
+  const void* data() const { return mem_; }
+  std::size_t size() const { return size_; }
+
+  /// Callbacks for H5Pset_file_image_callbacks; this object must outlive the file.
+  H5FD_file_image_callbacks_t callbacks() {
+    H5FD_file_image_callbacks_t c{};
+    c.image_malloc = [](std::size_t size, H5FD_file_image_op_t, void* udata) -> void* {
+      return static_cast<FileImage*>(udata)->resize(nullptr, size);
+    };
+    c.image_memcpy = [](void* dest, const void* src, std::size_t size, H5FD_file_image_op_t,
+                        void*) -> void* { return std::memcpy(dest, src, size); };
+    c.image_realloc = [](void* ptr, std::size_t size, H5FD_file_image_op_t, void* udata) -> void* {
+      return static_cast<FileImage*>(udata)->resize(ptr, size);
+    };
+    c.image_free = [](void* ptr, H5FD_file_image_op_t, void* udata) -> herr_t {
+      if (ptr != static_cast<FileImage*>(udata)->mem_) std::free(ptr);  // ours is kept: the file
+      return 0;
+    };
+    c.udata_copy = [](void* udata) { return udata; };  // property list copies share this object
+    c.udata_free = [](void*) -> herr_t { return 0; };
+    c.udata = this;
+    return c;
+  }
+
+  /// After the file's last write: its bytes are the first `size` of the memory.
+  void set_size(std::size_t size) {
+    if (size > capacity_) detail::fail("file image larger than its memory");
+    size_ = size;
+  }
+
+ private:
+  void* resize(void* ptr, std::size_t size) {
+    if (ptr != nullptr && ptr != mem_) return std::realloc(ptr, size);  // not the file's memory
+    void* p = std::realloc(mem_, size);
+    if (p == nullptr) return nullptr;  // mem_ unchanged, libhdf5 reports the failure
+    mem_ = p;
+    capacity_ = size;
+    return p;
+  }
+
+  void* mem_{nullptr};
+  std::size_t capacity_{0};
+  std::size_t size_{0};
+};
+
+/// Creates the file in memory, in `image`; `increment` is the image's growth step.
+Handle create_file(const std::string& name, std::size_t increment, FileImage& image) {
   Handle fcpl = checked(H5Pcreate(H5P_FILE_CREATE), H5Pclose, "create file creation property list");
   check(H5Pset_obj_track_times(fcpl.get(), false), "disable root group timestamps");
   Handle fapl = checked(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "create file access property list");
@@ -653,21 +725,26 @@ Handle create_file(const std::string& name, std::size_t increment) {
   constexpr std::size_t kMiB = std::size_t{1} << 20;
   increment = std::max(kMiB, (increment + kMiB - 1) / kMiB * kMiB);
   check(H5Pset_fapl_core(fapl.get(), increment, /*backing_store=*/false), "set in-memory file driver");
+  // No sieve buffer: in memory it only adds a copy of every small dataset's bytes (and its
+  // flush) to the one into the image (-4.5 % of libhdf5's instructions of a write; same bytes).
+  check(H5Pset_sieve_buf_size(fapl.get(), 0), "disable sieve buffer");
+  H5FD_file_image_callbacks_t callbacks = image.callbacks();
+  check(H5Pset_file_image_callbacks(fapl.get(), &callbacks), "set file image callbacks");
   return checked(H5Fcreate(name.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose,
                  "create file");
 }
 
-/// The image of the finished file; closes it. Without the explicit flush libhdf5 1.10.8 returns
-/// an image whose superblock still has the end-of-file address of before the last objects (not
-/// readable); after it, the image equals the file a close would leave.
-std::vector<unsigned char> take_image(Handle& file) {
+/// Finishes the file in `image` and closes it. Without the explicit flush libhdf5 1.10.8 leaves
+/// a superblock that still has the end-of-file address of before the last objects (not
+/// readable); after it, the memory holds the file a close would leave, and its size is the one
+/// H5Fget_file_image reports. (H5Fget_file_image would also clear the superblock's status flags,
+/// which superblocks of version 0, those of the default format bounds written here, do not have.)
+void take_image(Handle& file, FileImage& image) {
   check(H5Fflush(file.get(), H5F_SCOPE_GLOBAL), "flush file");
   const ssize_t size = H5Fget_file_image(file.get(), nullptr, 0);
   if (size < 0) detail::fail("get file image size");
-  std::vector<unsigned char> image(static_cast<std::size_t>(size));
-  if (H5Fget_file_image(file.get(), image.data(), image.size()) != size) detail::fail("get file image");
   check(file.close(), "close file");
-  return image;
+  image.set_size(static_cast<std::size_t>(size));
 }
 
 void write_stage(const Writer& w, const Group& stages, std::size_t i, const StageRecord& s) {
@@ -696,9 +773,10 @@ void write_digests(const Writer& w, const Group& root, const RunRecord& run) {
   w.attr(root, "data_sha256", w.data_digest());
 }
 
-std::vector<unsigned char> build_file(const RunRecord& run, const std::string& name) {
-  const Writer w;
-  Handle file = create_file(name, data_bytes(run) + (std::size_t{64} << 10) * (run.stages.size() + 1));
+std::unique_ptr<FileImage> build_file(const RunRecord& run, const std::string& name) {
+  auto image = std::make_unique<FileImage>();  // first: freed after the file is closed
+  Handle file = create_file(name, data_bytes(run) + (std::size_t{64} << 10) * (run.stages.size() + 1), *image);
+  const Writer w;  // after the file: on an error its open datasets close first
   {
     const Group root{checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"),
                      "/"};
@@ -706,14 +784,17 @@ std::vector<unsigned char> build_file(const RunRecord& run, const std::string& n
     const Group stages = w.group(root, "stages");
     for (std::size_t i = 0; i < run.stages.size(); ++i) write_stage(w, stages, i, run.stages[i]);
     write_digests(w, root, run);
+    w.finish_datasets();
   }
-  return take_image(file);
+  take_image(file, *image);
+  return image;
 }
 
-std::vector<unsigned char> build_summary_file(const std::vector<SummaryRow>& rows,
+std::unique_ptr<FileImage> build_summary_file(const std::vector<SummaryRow>& rows,
                                               const std::string& name) {
-  const Writer w;
-  Handle file = create_file(name, rows.size() * 80);
+  auto image = std::make_unique<FileImage>();  // first: freed after the file is closed
+  Handle file = create_file(name, rows.size() * 80, *image);
+  const Writer w;  // after the file: on an error its open datasets close first
   {
     const Group root{checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"), "/"};
     const auto n = static_cast<hsize_t>(rows.size());
@@ -788,8 +869,10 @@ std::vector<unsigned char> build_summary_file(const std::vector<SummaryRow>& row
               "/config: write dataset");
       check(set.close(), "/config: close dataset");
     }
+    w.finish_datasets();
   }
-  return take_image(file);
+  take_image(file, *image);
+  return image;
 }
 
 /// Builds the image with `build(name)` and writes it atomically to `path`.
@@ -797,7 +880,7 @@ template <class Build>
 void write_atomically(const std::string& path, Build&& build) {
   // Held through the rename, so two writers of one path (same temporary) cannot interleave.
   const std::lock_guard<std::mutex> lock(detail::library_mutex());
-  std::vector<unsigned char> image;
+  std::unique_ptr<FileImage> image;
   try {
     const detail::SilenceErrors silence;
     // Not `path` itself: H5Fcreate first opens an existing file of that name without truncation,
@@ -807,7 +890,7 @@ void write_atomically(const std::string& path, Build&& build) {
   } catch (const detail::Hdf5Error& e) {
     throw RunError(fmt::format("{}: cannot write result: {}", path, e.what()));
   }
-  detail::write_file_atomically(path, image.data(), image.size(), "result");
+  detail::write_file_atomically(path, image->data(), image->size(), "result");
 }
 
 }  // namespace
@@ -1199,6 +1282,7 @@ class ResultStream::Impl {
       }
       const StreamedGroups groups{st.series ? &st.kernel : nullptr, &st.safety, &st.sysid};
       write_stage_body(*writer_, st.group, rec, &groups);
+      writer_->finish_datasets();
       stage_.reset();
     });
   }
@@ -1207,6 +1291,7 @@ class ResultStream::Impl {
     guarded([&] {
       write_root_attributes(*writer_, root_, run);
       write_digests(*writer_, root_, run);
+      writer_->finish_datasets();
       stages_ = Group{};
       root_ = Group{};
       check(file_.close(), "close file");
@@ -1283,8 +1368,8 @@ class ResultStream::Impl {
       stage_.reset();
       stages_ = Group{};
       root_ = Group{};
+      writer_.reset();  // its open datasets before the file
       file_.close();
-      writer_.reset();
     } catch (...) {
     }
     if (fd_ >= 0) ::close(fd_);
