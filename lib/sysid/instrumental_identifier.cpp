@@ -266,23 +266,19 @@ bool InstrumentalIdentifier::solve_plant() {
   if (!(rcond_zz_ >= options_.min_rcond)) return false;
   for (Eigen::Index j = 0; j < l_; ++j) ones_(j) = dz_(j) > 0.0 ? 1.0 / dz_(j) : 0.0;
   xs_.noalias() = ones_.asDiagonal() * s0_.block(0, l_, l_, q_ + n_);
-  detail::Triangles lower_lhs, upper_lhs_lower_rhs, lower_rhs;  // Tz⁻¹, Tm⁻¹ are upper triangular
-  lower_lhs.lhs_lower = true;
-  upper_lhs_lower_rhs.lhs_upper = upper_lhs_lower_rhs.rhs_lower = true;
-  lower_rhs.rhs_lower = true;
-  detail::assign_product(x_, tz_inv_.transpose(), xs_, lower_lhs);
+  detail::assign_product(x_, tz_inv_.transpose(), xs_);
   const auto X = x_.leftCols(q_);
   detail::assign_product(minv_, X.transpose(), X);  // M, factored below
   if (!equilibrated_cholesky(minv_, false, dm_, tm_, nullptr)) return false;
   rcond_m_ = inverse_rcond(tm_, tm_inv_);
   if (!(rcond_m_ >= options_.min_rcond)) return false;
   // M⁻¹ = Dm⁻¹ Tm⁻¹ Tm⁻ᵀ Dm⁻¹; H = M⁻¹ Xᵀ Tz⁻ᵀ Dz⁻¹.
-  detail::assign_product(minv_, tm_inv_, tm_inv_.transpose(), upper_lhs_lower_rhs);
+  detail::assign_product(minv_, tm_inv_, tm_inv_.transpose());
   for (Eigen::Index j = 0; j < q_; ++j) {
     minv_.row(j) /= dm_(j);
     minv_.col(j) /= dm_(j);
   }
-  detail::assign_product(hz_, X.transpose(), tz_inv_.transpose(), lower_rhs);
+  detail::assign_product(hz_, X.transpose(), tz_inv_.transpose());
   detail::assign_product(work_, minv_, hz_);
   h_.noalias() = work_ * ones_.asDiagonal();
   detail::assign_product(theta_new_, h_, s0_.block(0, l_ + q_, l_, n_));  // q × n: Θᵀ

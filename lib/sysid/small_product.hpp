@@ -16,7 +16,6 @@
 // time: SSE2 packets of 2 doubles, mr = nr = 4, no FMA); elsewhere Eigen's product runs.
 // tests/sysid/small_product_test.cpp compares the two bitwise over every shape up to 24.
 #include <Eigen/Dense>
-#include <algorithm>
 
 namespace scl::sysid::detail {
 
@@ -37,32 +36,11 @@ inline bool eigen_uses_gemm(Eigen::Index rows, Eigen::Index depth, Eigen::Index 
   return rows > 1 && cols > 1 && depth > 0;                  // else zero result or GEMV
 }
 
-/// Entries of the operands known to be exactly zero (triangular factors and their inverses), so
-/// that assign_product can skip their terms. A skipped term is a product 0·x with x finite, i.e.
-/// ±0, and adding ±0 to a sum that starts at +0 never changes it (x + ±0 = x for x ≠ 0, and
-/// +0 + ±0 = +0 in round-to-nearest): the result is bitwise that of the full sums, for finite
-/// operands. (With an infinite or NaN entry the full product would give NaN where a skipped
-/// term met it.)
-struct Triangles {
-  bool lhs_upper{false};  ///< lhs(i, k) = 0 for k < i
-  bool lhs_lower{false};  ///< lhs(i, k) = 0 for k > i
-  bool rhs_upper{false};  ///< rhs(k, j) = 0 for k > j
-  bool rhs_lower{false};  ///< rhs(k, j) = 0 for k < j
-  /// The terms k ∈ [begin, end) that can be nonzero for rows [i0, i1) and columns [j0, j1).
-  Eigen::Index begin(Eigen::Index i0, Eigen::Index j0) const {
-    return std::max(lhs_upper ? i0 : Eigen::Index{0}, rhs_lower ? j0 : Eigen::Index{0});
-  }
-  Eigen::Index end(Eigen::Index depth, Eigen::Index i1, Eigen::Index j1) const {
-    return std::min({depth, lhs_lower ? i1 : depth, rhs_upper ? j1 : depth});
-  }
-};
-
 /// dst = lhs · rhs, bitwise as `dst.noalias() = lhs * rhs` (dst must not alias lhs or rhs; it is
 /// resized by Eigen's path only, so it must already have the product's size). Does not allocate.
-/// `zeros`: where the operands are zero by construction (their terms are skipped; see Triangles).
 template <typename Lhs, typename Rhs>
 void assign_product(Eigen::MatrixXd& dst, const Eigen::MatrixBase<Lhs>& lhs,
-                    const Eigen::MatrixBase<Rhs>& rhs, const Triangles& zeros = {}) {
+                    const Eigen::MatrixBase<Rhs>& rhs) {
   const Eigen::Index rows = lhs.rows(), depth = lhs.cols(), cols = rhs.cols();
   if (!kGemmOrderKnown || !eigen_uses_gemm(rows, depth, cols)) {
     dst.noalias() = lhs * rhs;
@@ -78,8 +56,7 @@ void assign_product(Eigen::MatrixXd& dst, const Eigen::MatrixBase<Lhs>& lhs,
   for (Eigen::Index j = 0; j < cols4; j += 4) {
     for (Eigen::Index i = 0; i < rows4; i += 4) {
       double c[4][4] = {};  // c[column][row]
-      const Eigen::Index kb = zeros.begin(i, j), ke = zeros.end(depth, i + 4, j + 4);
-      for (Eigen::Index k = kb; k < ke; ++k) {
+      for (Eigen::Index k = 0; k < depth; ++k) {
         double ak[4], bk[4];
         for (int r = 0; r < 4; ++r) ak[r] = a.coeff(i + r, k);
         for (int q = 0; q < 4; ++q) bk[q] = b.coeff(k, j + q);
@@ -91,9 +68,7 @@ void assign_product(Eigen::MatrixXd& dst, const Eigen::MatrixBase<Lhs>& lhs,
     }
     if (rows2 > rows4) {  // the block of 2 rows: even and odd k apart over the first depth8 terms
       double c[4][2] = {}, d[4][2] = {};
-      // Skipped terms keep their parity's sum unchanged, so the pairs start at an even k.
-      const Eigen::Index kb = zeros.begin(rows4, j), ke = zeros.end(depth, rows4 + 2, j + 4);
-      for (Eigen::Index k = kb & ~Eigen::Index{1}; k < std::min(depth8, ke); k += 2) {
+      for (Eigen::Index k = 0; k < depth8; k += 2) {
         for (int q = 0; q < 4; ++q) {
           const double b0 = b.coeff(k, j + q), b1 = b.coeff(k + 1, j + q);
           for (int r = 0; r < 2; ++r) {
@@ -104,7 +79,7 @@ void assign_product(Eigen::MatrixXd& dst, const Eigen::MatrixBase<Lhs>& lhs,
       }
       for (int q = 0; q < 4; ++q)
         for (int r = 0; r < 2; ++r) c[q][r] = c[q][r] + d[q][r];
-      for (Eigen::Index k = std::max(depth8, kb); k < ke; ++k)
+      for (Eigen::Index k = depth8; k < depth; ++k)
         for (int q = 0; q < 4; ++q) {
           const double bk = b.coeff(k, j + q);
           for (int r = 0; r < 2; ++r) c[q][r] += a.coeff(rows4 + r, k) * bk;
@@ -114,8 +89,7 @@ void assign_product(Eigen::MatrixXd& dst, const Eigen::MatrixBase<Lhs>& lhs,
     }
     for (Eigen::Index i = rows2; i < rows; ++i) {  // the last row
       double c[4] = {};
-      const Eigen::Index kb = zeros.begin(i, j), ke = zeros.end(depth, i + 1, j + 4);
-      for (Eigen::Index k = kb; k < ke; ++k) {
+      for (Eigen::Index k = 0; k < depth; ++k) {
         const double ak = a.coeff(i, k);
         for (int q = 0; q < 4; ++q) c[q] += ak * b.coeff(k, j + q);
       }
@@ -127,8 +101,7 @@ void assign_product(Eigen::MatrixXd& dst, const Eigen::MatrixBase<Lhs>& lhs,
     Eigen::Index i = 0;
     for (; i < rows4; i += 4) {
       double c[4] = {};
-      const Eigen::Index kb = zeros.begin(i, j), ke = zeros.end(depth, i + 4, j + 1);
-      for (Eigen::Index k = kb; k < ke; ++k) {
+      for (Eigen::Index k = 0; k < depth; ++k) {
         const double bk = b.coeff(k, j);
         for (int r = 0; r < 4; ++r) c[r] += a.coeff(i + r, k) * bk;
       }
@@ -136,8 +109,7 @@ void assign_product(Eigen::MatrixXd& dst, const Eigen::MatrixBase<Lhs>& lhs,
     }
     for (; i < rows; ++i) {
       double c = 0.0;
-      const Eigen::Index kb = zeros.begin(i, j), ke = zeros.end(depth, i + 1, j + 1);
-      for (Eigen::Index k = kb; k < ke; ++k) c += a.coeff(i, k) * b.coeff(k, j);
+      for (Eigen::Index k = 0; k < depth; ++k) c += a.coeff(i, k) * b.coeff(k, j);
       dst.coeffRef(i, j) = c;
     }
   }

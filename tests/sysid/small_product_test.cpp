@@ -31,52 +31,6 @@ bool same_bits(const MatrixXd& a, const MatrixXd& b) {
 
 }  // namespace
 
-TEST_CASE("assign_product skipping known zeros equals Eigen's full product bitwise", "[sysid]") {
-  // Triangular operands (as the identifier's Tz⁻ᵀ X and Tm⁻¹ Tm⁻ᵀ): the skipped terms are
-  // exact zeros, so every entry must have the full product's bits, on every shape up to 20 and
-  // for each combination of zero patterns.
-  using scl::sysid::detail::Triangles;
-  std::mt19937_64 rng(27);
-  Index mismatches = 0, cases = 0;
-  for (Index rows = 1; rows <= 20; ++rows)
-    for (Index depth = 1; depth <= 20; ++depth)
-      for (Index cols = 1; cols <= 20; cols += (cols < 6 ? 1 : 3))
-        for (int pattern = 1; pattern < 16; ++pattern) {
-          Triangles z;
-          z.lhs_upper = (pattern & 1) != 0;
-          z.lhs_lower = (pattern & 2) != 0;
-          z.rhs_upper = (pattern & 4) != 0;
-          z.rhs_lower = (pattern & 8) != 0;
-          MatrixXd a = random_matrix(rows, depth, rng), b = random_matrix(depth, cols, rng);
-          for (Index i = 0; i < rows; ++i)
-            for (Index k = 0; k < depth; ++k)
-              if ((z.lhs_upper && k < i) || (z.lhs_lower && k > i)) a(i, k) = (k % 3 == 0) ? -0.0 : 0.0;
-          for (Index k = 0; k < depth; ++k)
-            for (Index j = 0; j < cols; ++j)
-              if ((z.rhs_upper && k > j) || (z.rhs_lower && k < j)) b(k, j) = (j % 2 == 0) ? -0.0 : 0.0;
-          MatrixXd eigen(rows, cols), ours(rows, cols);
-          eigen.noalias() = a * b;
-          ours.setConstant(std::nan(""));
-          assign_product(ours, a, b, z);
-          ++cases;
-          if (!same_bits(eigen, ours)) {
-            ++mismatches;
-            UNSCOPED_INFO("rows " << rows << " depth " << depth << " cols " << cols << " pattern "
-                                  << pattern);
-          }
-          // The identifier's operand forms: a transposed upper factor as a lower lhs / rhs.
-          if (pattern == 2 && rows == depth) {
-            const MatrixXd u = a.transpose();  // upper
-            eigen.noalias() = u.transpose() * b;
-            ours.setConstant(std::nan(""));
-            assign_product(ours, u.transpose(), b, z);
-            if (!same_bits(eigen, ours)) ++mismatches;
-          }
-        }
-  CHECK(cases > 50000);
-  CHECK(mismatches == 0);
-}
-
 TEST_CASE("assign_product equals Eigen's product bitwise for every shape up to 24", "[sysid]") {
   std::mt19937_64 rng(26);
   Index mismatches = 0;
