@@ -59,6 +59,18 @@ std::string slurp(const std::string& path) {
 // kernel updates, no supervisor, no safety modes recorded.
 // Stage 1: n = 2, p = 0 (r left unallocated), m = m_a = 1, 3 steps, no updates, failed DARE,
 // a 1-row supervisor, safety modes recorded.
+// The per-step series of a 2-state, 1-reference, 2-input stage, sized to `rows`.
+void resize_series(StageRecord& a, Eigen::Index rows) {
+  a.t.resize(rows);
+  a.episode.resize(rows);
+  a.cost.resize(rows);
+  a.x.resize(rows, 2);
+  a.x_meas.resize(rows, 2);
+  a.r.resize(rows, 1);
+  a.u.resize(rows, 2);
+  a.u_agent.resize(rows, 2);
+}
+
 RunRecord make_record() {
   RunRecord run;
   run.scl_version = "0.1.0";
@@ -78,14 +90,7 @@ RunRecord make_record() {
   a.tracking_names = {"x1-r1"};
   a.steps = 4;
   const int rows = 6;  // preallocated beyond `steps`; rows 4 and 5 must not be written
-  a.t.resize(rows);
-  a.episode.resize(rows);
-  a.cost.resize(rows);
-  a.x.resize(rows, 2);
-  a.x_meas.resize(rows, 2);
-  a.r.resize(rows, 1);
-  a.u.resize(rows, 2);
-  a.u_agent.resize(rows, 2);
+  resize_series(a, rows);
   for (int k = 0; k < rows; ++k) {
     a.t(k) = 0.01 * k;
     a.episode(k) = k / 2;
@@ -625,14 +630,7 @@ TEST_CASE("write_hdf5's long series read back as written", "[io]") {
   StageRecord& a = run.stages[0];
   const Eigen::Index rows = 5000;  // x: 5000 x 2 doubles, 80 KB
   a.steps = rows;
-  a.t.resize(rows);
-  a.episode.resize(rows);
-  a.cost.resize(rows);
-  a.x.resize(rows, 2);
-  a.x_meas.resize(rows, 2);
-  a.r.resize(rows, 1);
-  a.u.resize(rows, 2);
-  a.u_agent.resize(rows, 2);
+  resize_series(a, rows);
   for (Eigen::Index k = 0; k < rows; ++k) {
     a.t(k) = 0.01 * static_cast<double>(k);
     a.episode(k) = static_cast<int>(k / 100);
