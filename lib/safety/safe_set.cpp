@@ -66,14 +66,19 @@ VisitedIndex::VisitedIndex(std::vector<int> states, Eigen::VectorXd delta, int c
 
 std::int64_t VisitedIndex::cell_index(double x, double delta, double inv) {
   // The cell is floor(fl(x/δ)); the division dominated the closeness test (called at every step
-  // of every projection past h_min). q = fl(x·inv), inv = fl(1/δ), and fl(x/δ) both lie within
-  // 1.5 ε|x/δ| of each other (ε = 2⁻⁵², three roundings of u = ε/2), so where q is more than
-  // 4 ε|q| from every integer the two have the same floor; elsewhere (near a cell boundary, at
-  // |q| >= 2⁵⁰, NaN, ±inf) the division decides. Either way the cell of the division.
+  // of every projection past h_min). Where no rounding underflows (inv = fl(1/δ) normal, and
+  // |x/δ| >= 2⁻⁹⁶⁸, far above the smallest normal), q = fl(x·inv) and fl(x/δ) both lie within
+  // 1.5 ε|x/δ| of each other (ε = 2⁻⁵², three roundings of relative error ε/2), so where q is
+  // more than 4 ε|q| from every integer the two have the same floor. Elsewhere (near a cell
+  // boundary, |q| < 2⁻⁹⁶⁸ or >= 2⁵⁰, a subnormal or infinite inv, NaN, ±inf) the division
+  // decides. Either way the cell of the division.
   const double q = x * inv;
+  const double aq = std::abs(q);
   double c = std::floor(q);
-  const double margin = 4.0 * std::numeric_limits<double>::epsilon() * std::abs(q);
-  if (!(q - c > margin && (c + 1.0) - q > margin)) c = std::floor(x / delta);
+  const double margin = 4.0 * std::numeric_limits<double>::epsilon() * aq;
+  if (!(aq >= 0x1p-968 && inv >= std::numeric_limits<double>::min() &&
+        inv <= std::numeric_limits<double>::max() && q - c > margin && (c + 1.0) - q > margin))
+    c = std::floor(x / delta);
   return static_cast<std::int64_t>(std::max(-1e15, std::min(1e15, c)));
 }
 

@@ -113,6 +113,16 @@ TEST_CASE("visited-state cells: the multiplication gives the division's cell, al
   for (const double x : {0.0, -0.0, 1e300, -1e300, std::numeric_limits<double>::infinity(),
                          -std::numeric_limits<double>::infinity(), 4.5e15, -4.5e15})
     CHECK(VisitedIndex::cell_index(x, 0.3, 1.0 / 0.3) == division(x, 0.3));
+  // Where the quotient or 1/δ underflows (relative rounding bounds do not hold): subnormal and
+  // tiny x, huge and tiny δ.
+  const double tiny = std::numeric_limits<double>::denorm_min();
+  for (const double d : {3.0, 0.3, 7e-300, 1e-310, 3e307, 1.7e308})
+    for (double x = tiny; x < 1e-290; x *= 3.7)
+      for (const double s : {1.0, -1.0}) {
+        INFO("x = " << s * x << ", delta = " << d);
+        REQUIRE(VisitedIndex::cell_index(s * x, d, 1.0 / d) == division(s * x, d));
+        REQUIRE(VisitedIndex::cell_index(s * x * 1e300, d, 1.0 / d) == division(s * x * 1e300, d));
+      }
   CHECK(near_edges > 50000);
 }
 
