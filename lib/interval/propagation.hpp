@@ -121,7 +121,6 @@
 
 #include "interval/interval_model.hpp"
 
-
 #if defined(__FAST_MATH__)
 #error "scl::interval: the enclosures are proven for IEEE arithmetic; do not build with -ffast-math"
 #endif
@@ -829,8 +828,8 @@ __attribute__((target("avx2"))) void Propagator::enclose_registers(
     double* out_rad) const {
   // enclose_loop_body with its loops over the rows unrolled into C four-row registers and a tail
   // of T rows (two-row and one-row registers), so that the 2 (C + 1) sums stay in registers over
-  // the columns instead of going through memory each column (GCC kept them in memory at nx = 14:
-  // 217 ns a step against 70 ns here). Per entry: om += mc·c_j, orad += (a1·r_j + a2·(|c_j| +
+  // the columns instead of going through memory each column (GCC kept them in memory at nx = 14;
+  // a projection takes 0.49x that loop's time at nx = 14, m = 4, microbenchmark). Per entry: om += mc·c_j, orad += (a1·r_j + a2·(|c_j| +
   // r_j)), then the inputs' om += ω·bc, orad += ((ρ·a3 + μ·a4) + α·a5), then orad += η·scale:
   // the same products and sums, in the same order, as the scalar loop (no fused multiply-add:
   // the target is avx2 alone).
