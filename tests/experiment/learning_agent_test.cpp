@@ -98,8 +98,8 @@ TEST_CASE("agent: inputs held with the previous policy until released (transfer.
   StageSpec spec = first_spec;
   spec.task.agent_inputs = {"m2.f", "m3.f"};
   spec.supervisor = NoSupervisor{};
-  for (const auto [hold, held] : {std::pair{HoldSpec::kNone, 0}, std::pair{HoldSpec::kNewInputs, 1},
-                                   std::pair{HoldSpec::kPolicy, 2}}) {
+  for (const auto& [hold, held] : {std::pair{HoldSpec::kNone, 0}, std::pair{HoldSpec::kNewInputs, 1},
+                                    std::pair{HoldSpec::kPolicy, 2}}) {
     spec.transfer.hold = hold;
     LearningAgent next(spec, env, &carry, 1, 1);
     CHECK(next.holding() == (held > 0));
