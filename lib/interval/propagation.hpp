@@ -333,7 +333,8 @@ class Propagator {
   void presaturation(const double* kr, Eigen::Index ks, double em, double er, const double* c,
                      const double* r, double* lo, double* hi) const;
   /// presaturation for every row k of gain g at once (the rows' sums run side by side in SIMD
-  /// lanes for m <= 4): the same sums in the same order per row. M = m_ (1..4) or 0.
+  /// lanes for m <= 4; for m = 3, 4 in one AVX2 register with wide_vectors()): the same sums in
+  /// the same order per row. M = m_ (1..4) or 0.
   template <int M>
   void presaturation_rows(const GainSlot& g, const double* em, const double* er, const double* c,
                           const double* r, double* lo, double* hi) const;
@@ -510,6 +511,10 @@ template <int M>
 inline void Propagator::presaturation_rows(const GainSlot& g, const double* em, const double* er,
                                            const double* c, const double* r, double* lo,
                                            double* hi) const {
+#if SCL_INTERVAL_AVX2_DISPATCH
+  if constexpr (M == 3 || M == 4)
+    if (wide_) return presaturation_rows_avx2<M>(g, em, er, c, r, lo, hi);
+#endif
   if constexpr (M > 0) {
     // Rows in pairs of SIMD lanes (GCC vector extension; SSE2 on x86-64), K's padded columns.
     typedef double v2 __attribute__((vector_size(16)));
@@ -1096,19 +1101,8 @@ int Propagator::project(const Eigen::Ref<const Eigen::MatrixXd>& K,
     switch (m_) {
       case 1: presaturation_rows<1>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
       case 2: presaturation_rows<2>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
-#if SCL_INTERVAL_AVX2_DISPATCH
-      case 3:
-        if (wide_) presaturation_rows_avx2<3>(g, e_mid.data(), e_rad.data(), c, r, los, his);
-        else presaturation_rows<3>(g, e_mid.data(), e_rad.data(), c, r, los, his);
-        break;
-      case 4:
-        if (wide_) presaturation_rows_avx2<4>(g, e_mid.data(), e_rad.data(), c, r, los, his);
-        else presaturation_rows<4>(g, e_mid.data(), e_rad.data(), c, r, los, his);
-        break;
-#else
       case 3: presaturation_rows<3>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
       case 4: presaturation_rows<4>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
-#endif
       default: presaturation_rows<0>(g, e_mid.data(), e_rad.data(), c, r, los, his); break;
     }
     const std::uint64_t mask = input_rows(e_mid, e_rad, los, his);
