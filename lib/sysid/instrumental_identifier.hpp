@@ -27,11 +27,17 @@
 // multiplier (√3 or λ) times the standard deviation, as least squares.
 //
 // Running sums (O(d²) per sample, d = L + q + n; the solve O(d³), independent of k): Σ s sᵀ of
-// s_k = [z_k; φ_k; y_{k+1}] and, over consecutive pairs, Σ s_k s_{k−1}ᵀ and the instruments'
-// Σ z_{k−1} z_{k−1}ᵀ, Σ z_k z_kᵀ. A sample whose x is not the previous sample's x_next (a new
-// episode, a rejected sample) starts a new lag chain: it only provides the next sample's
-// instruments. Growing window only. The reference rows F are noise-free: least squares
-// (detail::Regression, square-root form, as LeastSquaresIdentifier).
+// s_k = [z_k; φ_k; y_{k+1}] and, over consecutive pairs, Σ s_k s_{k−1}ᵀ. A sample whose x is not
+// the previous sample's x_next (a new episode, a rejected sample) starts a new lag chain: it only
+// provides the next sample's instruments. The instruments' Σ z_{k−1}z_{k−1}ᵀ and Σ z_k z_kᵀ over
+// pairs are S_zz less the last, resp. the first, sample of every run of chained samples, so
+// diag(H P Hᵀ) for them is diag(M⁻¹) (H S_zz Hᵀ = M⁻¹) less those samples' (H z)²: two of the
+// three O(q L²) quadratic forms of (3) are O(q L) per run. The solve works on square-root
+// factors: S_zz = Dz L Lᵀ Dz (equilibrated Cholesky), X = L⁻¹ Dz⁻¹ [S_zφ S_zy], M = X_φᵀ X_φ =
+// Dm Lm Lmᵀ Dm; its products are register-blocked (four rows by four columns of independent
+// sums), built for SSE2 and AVX2 with the same results. tests/sysid/instrumental_test.cpp checks
+// it against (2)-(3) evaluated in long double. Growing window only. The reference rows F are
+// noise-free: least squares (detail::Regression, square-root form, as LeastSquaresIdentifier).
 #include <Eigen/Dense>
 #include <cstdint>
 #include <optional>
@@ -81,7 +87,14 @@ class InstrumentalIdentifier final : public Identifier {
   /// Fitted measurement-noise variance per state (diag Σ_v) at the last good solve.
   const Eigen::VectorXd& noise_variance() const { return noise_var_; }
 
+  /// Whether the solve and the running sums run their AVX2 build (on where the CPU has AVX2).
+  /// Both builds give the same bits; the switch is for the test that shows it.
+  bool wide_vectors() const { return wide_; }
+  void set_wide_vectors(bool on) { wide_ = on && avx2_available(); }
+  static bool avx2_available();
+
  private:
+  friend struct InstrumentalKernels;  // the solve's arithmetic (instrumental_identifier.cpp)
   void update();
   bool solve_plant();
 
@@ -91,15 +104,24 @@ class InstrumentalIdentifier final : public Identifier {
   std::int64_t first_estimate_after_;
   std::optional<detail::Regression> reference_;
   Eigen::VectorXd row_reference_;
-  // Running sums and the lag chain.
-  Eigen::MatrixXd s0_, s1_, p00_, p11_;
+  // Running sums and the lag chain. A run is a maximal sequence of chained samples, each the
+  // successor of the one before (have_s_prev_: a run is open, its last sample in s_prev_).
+  // P11 = Σ_pairs z_k z_kᵀ is S_zz less the first sample of every run, P00 = Σ_pairs z_{k−1}
+  // z_{k−1}ᵀ is S_zz less the last sample of every run: kept as those few samples (up to
+  // kListedRuns runs; beyond, as their sums starts_sum_ and ends_sum_, always kept).
+  static constexpr Eigen::Index kListedRuns = 8;
+  void open_run();
+  void close_run();
+  Eigen::MatrixXd s0_, s1_, starts_, ends_, starts_sum_, ends_sum_;
+  Eigen::Index runs_started_{0}, runs_closed_{0};
   Eigen::VectorXd s_, s_prev_, z_prev_, phi_prev_, x_next_prev_;
   bool have_phi_prev_{false}, have_s_prev_{false};
   double count_{0.0}, pairs_{0.0};
   // Solve workspace (sized at construction).
-  Eigen::MatrixXd tz_, tz_inv_, x_, xs_, tm_, tm_inv_, minv_, h_, hz_, theta_new_, c_, cw_, g1_,
-      work_;
-  Eigen::VectorXd dz_, dm_, d00_, d10_, d11_, ones_;
+  Eigen::MatrixXd tz_, tz_inv_, x_, mm_, tm_, tm_inv_, u_, y_, ht_, v_, theta_new_, theta_,
+      cw_, g1_;
+  Eigen::MatrixXd xs_, tzt_, xt_, hr_, cq_, tw_;
+  Eigen::VectorXd dz_, wz_, dm_, wm_, d00_, d10_, d11_, piv_;
   Eigen::VectorXd noise_var_, noise_new_;
   double rcond_zz_{0.0}, rcond_m_{0.0};
   std::int64_t updates_{0};
@@ -108,6 +130,7 @@ class InstrumentalIdentifier final : public Identifier {
   bool plant_solved_{false};
   bool reference_solved_{false};
   UncertainModel model_;
+  bool wide_{avx2_available()};
 };
 
 }  // namespace scl::sysid

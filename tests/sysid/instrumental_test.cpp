@@ -239,3 +239,205 @@ TEST_CASE("instrumental: rejected samples break the lag chain; reset; invalid op
   auto lsq = scl::sysid::make_identifier(options(Estimator::kLeastSquares), 2, 1, 2, 1);
   CHECK(dynamic_cast<LeastSquaresIdentifier*>(lsq.get()) != nullptr);
 }
+
+namespace {
+
+using LMatrix = Eigen::Matrix<long double, Eigen::Dynamic, Eigen::Dynamic>;
+using LVector = Eigen::Matrix<long double, Eigen::Dynamic, 1>;
+
+// (2) and (3) of instrumental_identifier.hpp in long double, straight from their definitions: the
+// sums over chained samples and over consecutive pairs kept as plain matrices, S_zz⁻¹ and M⁻¹ by
+// LU, the instruments without data left out. The identifier's solve (square-root factors, H
+// S_zz Hᵀ = M⁻¹ less the runs' ends in place of P00 and P11) is checked against it.
+class Reference2sls {
+ public:
+  Reference2sls(Index n, Index m, Index e, double multiplier)
+      : n_(n), m_(m), e_(e), q_(n + m), l_(n + m + e), mult_(multiplier) {
+    szz_ = LMatrix::Zero(l_, l_);
+    szw_ = LMatrix::Zero(l_, q_ + n_);
+    p00_ = p10_ = p11_ = LMatrix::Zero(l_, l_);
+    w1_ = LMatrix::Zero(q_ + n_, q_ + n_);
+  }
+
+  void observe(const VectorXd& x, const VectorXd& u, const VectorXd& x_next, const VectorXd& e) {
+    if (!x.allFinite() || !u.allFinite() || !x_next.allFinite() || !e.allFinite()) {
+      have_phi_ = have_prev_ = false;
+      return;
+    }
+    const bool chained = have_phi_ && x == x_next_prev_;
+    if (!chained) have_prev_ = false;
+    if (chained) {
+      LVector z(l_), w(q_ + n_);
+      z << phi_prev_, e.cast<long double>();
+      w << x.cast<long double>(), u.cast<long double>(), x_next.cast<long double>();
+      szz_ += z * z.transpose();
+      szw_ += z * w.transpose();
+      ++count_;
+      if (have_prev_) {
+        p00_ += z_prev_ * z_prev_.transpose();
+        p10_ += z * z_prev_.transpose();
+        p11_ += z * z.transpose();
+        w1_ += w * w_prev_.transpose();
+        ++pairs_;
+      }
+      z_prev_ = z;
+      w_prev_ = w;
+      have_prev_ = true;
+    }
+    phi_prev_.resize(q_);
+    phi_prev_ << x.cast<long double>(), u.cast<long double>();
+    x_next_prev_ = x_next;
+    have_phi_ = true;
+  }
+
+  // [A B], [dA dB].
+  void solve(MatrixXd& theta, MatrixXd& width) const {
+    std::vector<Index> act;
+    for (Index i = 0; i < l_; ++i)
+      if (szz_(i, i) != 0.0L) act.push_back(i);
+    const Index a = static_cast<Index>(act.size());
+    LMatrix Szz(a, a), Szphi(a, q_), Szy(a, n_), P00(a, a), P10(a, a), P11(a, a);
+    for (Index i = 0; i < a; ++i) {
+      for (Index j = 0; j < a; ++j) {
+        Szz(i, j) = szz_(act[i], act[j]);
+        P00(i, j) = p00_(act[i], act[j]);
+        P10(i, j) = p10_(act[i], act[j]);
+        P11(i, j) = p11_(act[i], act[j]);
+      }
+      Szphi.row(i) = szw_.row(act[i]).head(q_);
+      Szy.row(i) = szw_.row(act[i]).tail(n_);
+    }
+    const LMatrix SzzInv = Szz.fullPivLu().inverse();
+    const LMatrix M = Szphi.transpose() * SzzInv * Szphi;
+    const LMatrix H = M.fullPivLu().inverse() * Szphi.transpose() * SzzInv;
+    const LMatrix ThetaT = H * Szy;  // q × n
+    LMatrix c(n_, q_ + n_);
+    c << -ThetaT.transpose(), LMatrix::Identity(n_, n_);
+    const LMatrix G1 = c * w1_ * c.transpose();
+    const long double dof1 = std::max<long double>(1.0L, pairs_ - q_);
+    LVector s(n_);
+    for (Index j = 0; j < n_; ++j) {
+      const LVector aj = ThetaT.row(j).head(n_).transpose();
+      const long double aa = aj.squaredNorm();
+      s(j) = aa > 0.0L ? std::max(0.0L, -aj.dot(G1.col(j)) / (aa * dof1)) : 0.0L;
+    }
+    const LVector d00 = (H * P00 * H.transpose()).diagonal();
+    const LVector d10 = (H * P10 * H.transpose()).diagonal();
+    const LVector d11 = (H * P11 * H.transpose()).diagonal();
+    theta = ThetaT.transpose().cast<double>();
+    width.resize(n_, q_);
+    for (Index i = 0; i < n_; ++i) {
+      const long double aii = ThetaT(i, i);
+      long double off = 0.0L;
+      for (Index j = 0; j < n_; ++j)
+        if (j != i) off += ThetaT(j, i) * ThetaT(j, i) * s(j);
+      for (Index j = 0; j < q_; ++j) {
+        const long double own = d00(j) - 2.0L * aii * d10(j) + aii * aii * d11(j);
+        const long double var = s(i) * std::max(0.0L, own) + off * d11(j);
+        width(i, j) = static_cast<double>(mult_ * std::sqrt(std::max(0.0L, var)));
+      }
+    }
+  }
+
+ private:
+  Index n_, m_, e_, q_, l_;
+  long double mult_;
+  LMatrix szz_, szw_, p00_, p10_, p11_, w1_;
+  LVector phi_prev_, z_prev_, w_prev_;
+  VectorXd x_next_prev_;
+  bool have_phi_{false}, have_prev_{false};
+  long double count_{0.0L}, pairs_{0.0L};
+};
+
+}  // namespace
+
+TEST_CASE("instrumental: the solve equals long-double 2SLS over episodes, rejections, dead inputs",
+          "[sysid]") {
+  // Generated plants under noisy feedback, in episodes (a reset breaks the lag chain: a new run)
+  // with rejected samples inside; 3 and 20 runs (listed, then beyond kListedRuns = 8 summed);
+  // one case with an exogenous signal that is identically zero (left out of the instruments).
+  // Tolerance, relative to the largest entry: 1e-10 for [A B] and 1e-9 for its half-widths
+  // (measured at most 1.3e-12 and 1.8e-11 over these nine cases).
+  Rng rng(4242);
+  struct Case {
+    Index episodes;
+    bool dead_input;
+  };
+  for (const Case c : {Case{3, false}, Case{20, false}, Case{4, true}}) {
+    for (int trial = 0; trial < 3; ++trial) {
+      const Plant p = generated_plant(rng);
+      const Index n = p.A.rows(), m = p.B.cols();
+      IdentifierOptions o = options(Estimator::kInstrumental);
+      InstrumentalIdentifier id(o, n, m, 2, m);
+      Reference2sls ref(n, m, m, scl::sysid::bound_multiplier(o));
+      const Index length = 1200 / c.episodes;
+      VectorXd r(2), r_next(2), u(m), e(m), x_next(n), y_next(n);
+      r << 0.1, 0.05;
+      for (Index ep = 0; ep < c.episodes; ++ep) {
+        VectorXd x = 0.3 * t::normal_matrix(rng, n, 1);
+        VectorXd y = x + 0.01 * t::normal_matrix(rng, n, 1);
+        for (Index k = 0; k < length; ++k) {
+          e = t::normal_matrix(rng, m, 1);
+          u = -p.K * y + e;
+          // A dead exogenous signal: input 0 excited by a dither the identifier is not told of
+          // (else u_{k−1} = −K y_{k−1} + e_{k−1} would make the instruments collinear).
+          if (c.dead_input) e(0) = 0.0;
+          x_next = p.A * x + p.B * u;
+          y_next = x_next + 0.01 * t::normal_matrix(rng, n, 1);
+          r_next = p.F * r;
+          VectorXd yo = y;
+          if (k == length / 2) yo(0) = std::nan("");  // rejected: the chain breaks inside
+          id.observe(yo, u, y_next, r, r_next, e);
+          ref.observe(yo, u, y_next, e);
+          x = x_next;
+          y = y_next;
+          r = r_next;
+        }
+      }
+      INFO("episodes " << c.episodes << ", dead input " << c.dead_input << ", trial " << trial
+                       << ", n = " << n << ", m = " << m << ", rcond " << id.instrument_rcond()
+                       << " " << id.plant_rcond() << ", failed " << id.failed_solves());
+      REQUIRE(id.model().valid);
+      CHECK(id.failed_solves() == 0);
+      MatrixXd theta, width;
+      ref.solve(theta, width);
+      CHECK(t::rel_diff(ab(id.model()), theta) < 1e-10);
+      const MatrixXd got = dab(id.model());
+      CHECK((got - width).cwiseAbs().maxCoeff() <= 1e-9 * width.cwiseAbs().maxCoeff());
+      CHECK(width.minCoeff() > 0.0);
+    }
+  }
+}
+
+TEST_CASE("instrumental: the AVX2 build of the solve and the sums gives the default build's bits",
+          "[sysid]") {
+  // Register-blocked products and column factorisations: elementwise vector arithmetic and
+  // sequential sums, so a result may not depend on the machine that computed it.
+  if (!InstrumentalIdentifier::avx2_available()) {
+    WARN("no AVX2 on this CPU: nothing to compare");
+    return;
+  }
+  Rng rng(99);
+  for (int trial = 0; trial < 6; ++trial) {
+    const Plant p = generated_plant(rng);
+    const Index n = p.A.rows(), m = p.B.cols();
+    InstrumentalIdentifier wide(options(Estimator::kInstrumental), n, m, 2, m);
+    InstrumentalIdentifier narrow(options(Estimator::kInstrumental), n, m, 2, m);
+    REQUIRE(wide.wide_vectors());
+    narrow.set_wide_vectors(false);
+    REQUIRE_FALSE(narrow.wide_vectors());
+    // 12 episodes: the listed runs, then the summed ones.
+    for (int ep = 0; ep < 12; ++ep) {
+      Rng a(1000 + 17 * trial + ep), b(1000 + 17 * trial + ep);
+      run_closed_loop(p, 150, a, Noisy{0.01, 1.0}, wide);
+      run_closed_loop(p, 150, b, Noisy{0.01, 1.0}, narrow);
+      INFO("trial " << trial << ", episode " << ep << ", n = " << n << ", m = " << m);
+      REQUIRE(wide.model().valid == narrow.model().valid);
+      CHECK(ab(wide.model()) == ab(narrow.model()));
+      CHECK(dab(wide.model()) == dab(narrow.model()));
+      CHECK(wide.noise_variance() == narrow.noise_variance());
+      CHECK(wide.instrument_rcond() == narrow.instrument_rcond());
+      CHECK(wide.plant_rcond() == narrow.plant_rcond());
+    }
+  }
+}
