@@ -6,6 +6,7 @@
 #if defined(__x86_64__)
 #include <immintrin.h>
 #endif
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -683,12 +684,61 @@ namespace {
 // while each entry is loaded and stored once per block instead of once per row. Elementwise,
 // so any vector width gives the same result: the AVX2 build is chosen at run time.
 template <bool Lower, bool Forget>
+inline __attribute__((always_inline)) void add_outer_column(
+    double* __restrict a, Eigen::Index j, Eigen::Index i, Eigen::Index rows,
+    const double* __restrict X, Eigen::Index ldx, const double* __restrict Y, Eigen::Index ldy,
+    Eigen::Index b, double lambda) {
+  for (; i < rows; ++i) {
+    double acc = a[i];
+    for (Eigen::Index k = 0; k < b; ++k) {
+      if (Forget) acc *= lambda;
+      acc += X[i + k * ldx] * Y[j + k * ldy];
+    }
+    a[i] = acc;
+  }
+}
+
+// Four columns at a time in blocks of 8 rows: 32 independent sums in registers (one column's
+// 8 rows alone are two chains of b dependent additions, bound by their latency).
+template <bool Lower, bool Forget>
 inline __attribute__((always_inline)) void add_outer_rows_body(
     double* __restrict A, Eigen::Index lda, Eigen::Index rows, Eigen::Index cols,
     const double* __restrict X, Eigen::Index ldx, const double* __restrict Y, Eigen::Index ldy,
     Eigen::Index b, double lambda) {
   constexpr Eigen::Index kBlock = 8;
-  for (Eigen::Index j = 0; j < cols; ++j) {
+  constexpr Eigen::Index kCols = 4;
+  Eigen::Index j0 = 0;
+  for (; j0 + kCols <= cols; j0 += kCols) {
+    Eigen::Index i = 0;
+    if (Lower) {  // the diagonal block, entry by entry (i >= j)
+      for (Eigen::Index j = j0; j < j0 + kCols; ++j)
+        add_outer_column<Lower, Forget>(A + j * lda, j, j, std::min(rows, j0 + kCols), X, ldx, Y,
+                                        ldy, b, lambda);
+      i = j0 + kCols;
+    }
+    for (; i + kBlock <= rows; i += kBlock) {
+      double acc[kCols][kBlock];
+      for (Eigen::Index q = 0; q < kCols; ++q)
+        for (Eigen::Index t = 0; t < kBlock; ++t) acc[q][t] = A[i + t + (j0 + q) * lda];
+      for (Eigen::Index k = 0; k < b; ++k) {
+        const double* x = X + i + k * ldx;
+        const double* y = Y + j0 + k * ldy;
+        for (Eigen::Index q = 0; q < kCols; ++q) {
+          const double yq = y[q];
+          for (Eigen::Index t = 0; t < kBlock; ++t) {
+            if (Forget) acc[q][t] *= lambda;
+            acc[q][t] += x[t] * yq;
+          }
+        }
+      }
+      for (Eigen::Index q = 0; q < kCols; ++q)
+        for (Eigen::Index t = 0; t < kBlock; ++t) A[i + t + (j0 + q) * lda] = acc[q][t];
+    }
+    for (Eigen::Index q = 0; q < kCols; ++q)
+      add_outer_column<Lower, Forget>(A + (j0 + q) * lda, j0 + q, i, rows, X, ldx, Y, ldy, b,
+                                      lambda);
+  }
+  for (Eigen::Index j = j0; j < cols; ++j) {
     double* a = A + j * lda;
     const Eigen::Index i0 = Lower ? j : 0;
     Eigen::Index i = i0;
@@ -705,14 +755,7 @@ inline __attribute__((always_inline)) void add_outer_rows_body(
       }
       for (Eigen::Index t = 0; t < kBlock; ++t) a[i + t] = acc[t];
     }
-    for (; i < rows; ++i) {
-      double acc = a[i];
-      for (Eigen::Index k = 0; k < b; ++k) {
-        if (Forget) acc *= lambda;
-        acc += X[i + k * ldx] * Y[j + k * ldy];
-      }
-      a[i] = acc;
-    }
+    add_outer_column<Lower, Forget>(a, j, i, rows, X, ldx, Y, ldy, b, lambda);
   }
 }
 
