@@ -716,8 +716,24 @@ class FileImage {
   std::size_t size_{0};
 };
 
+/// Raises libhdf5's free-list limits once, so that what one file's creation allocates is reused
+/// by the next instead of going back to malloc: above all the metadata cache (H5C_t, ~0.5 MB,
+/// calloc'ed per open file), which the default limit of 64 KB per list hands back to malloc at
+/// every close, so each file faulted in and zeroed fresh pages (~7 % of write_hdf5).
+void keep_free_lists() {
+  static const bool done = [] {
+    constexpr int kMiB = 1 << 20;
+    // Regular (fixed-size) blocks: 1 MB per list, 8 MB in all; arrays and blocks: the defaults.
+    check(H5set_free_list_limits(8 * kMiB, kMiB, 4 * kMiB, kMiB / 4, 16 * kMiB, kMiB),
+          "set free list limits");
+    return true;
+  }();
+  (void)done;
+}
+
 /// Creates the file in memory, in `image`; `increment` is the image's growth step.
 Handle create_file(const std::string& name, std::size_t increment, FileImage& image) {
+  keep_free_lists();
   Handle fcpl = checked(H5Pcreate(H5P_FILE_CREATE), H5Pclose, "create file creation property list");
   check(H5Pset_obj_track_times(fcpl.get(), false), "disable root group timestamps");
   Handle fapl = checked(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "create file access property list");
