@@ -54,13 +54,19 @@ class Writer {
   Writer()
       : dcpl_(checked(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "create dataset property list")),
         gcpl_(checked(H5Pcreate(H5P_GROUP_CREATE), H5Pclose, "create group property list")),
-        string_(checked(H5Tcopy(H5T_C_S1), H5Tclose, "create string type")) {
+        string_(checked(H5Tcopy(H5T_C_S1), H5Tclose, "create string type")),
+        scalar_(checked(H5Screate(H5S_SCALAR), H5Sclose, "create scalar dataspace")) {
     check(H5Pset_obj_track_times(dcpl_.get(), false), "disable dataset timestamps");
     check(H5Pset_layout(dcpl_.get(), H5D_CONTIGUOUS), "set contiguous layout");
     check(H5Pset_obj_track_times(gcpl_.get(), false), "disable group timestamps");
     check(H5Tset_size(string_.get(), H5T_VARIABLE), "create string type");
     check(H5Tset_cset(string_.get(), H5T_CSET_UTF8), "create string type");
   }
+
+  /// From now on dataset() creates with libhdf5's default creation property list, which it
+  /// takes by reference where it copies any other (~4 % of write_hdf5): only while an
+  /// UntimedDefaultDcpl lives (the default then has timestamps off, like dcpl_).
+  void use_untimed_default() { untimed_default_ = true; }
 
   Group group(const Group& parent, const std::string& name) const {
     const std::string path = parent.child(name);
@@ -78,7 +84,8 @@ class Writer {
     Handle space = checked(H5Screate_simple(static_cast<int>(dims.size()), dims.begin(), nullptr),
                            H5Sclose, path + ": create dataspace");
     Handle set = checked(H5Dcreate2(parent.id(), name.c_str(), file_type, space.get(), H5P_DEFAULT,
-                                    dcpl_.get(), H5P_DEFAULT),
+                                    untimed_default_ ? H5P_DATASET_CREATE_DEFAULT : dcpl_.get(),
+                                    H5P_DEFAULT),
                          H5Dclose, path + ": create dataset");
     hsize_t count = 1;
     for (hsize_t d : dims) count *= d;
@@ -126,12 +133,12 @@ class Writer {
 
   void scalar_attr(hid_t obj, const std::string& where, const char* name, hid_t file_type,
                    hid_t mem_type, const void* value) const {
-    const std::string what = fmt::format("{}: write attribute '{}'", where, name);
-    Handle space = checked(H5Screate(H5S_SCALAR), H5Sclose, what);
-    Handle attr = checked(H5Acreate2(obj, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT),
-                          H5Aclose, what);
-    check(H5Awrite(attr.get(), mem_type, value), what);
-    check(attr.close(), what);
+    // The message is formatted only on a failure (213 attributes a file).
+    const auto fail = [&] { detail::fail(fmt::format("{}: write attribute '{}'", where, name)); };
+    const hid_t attr = H5Acreate2(obj, name, file_type, scalar_.get(), H5P_DEFAULT, H5P_DEFAULT);
+    if (attr < 0) fail();
+    const herr_t written = H5Awrite(attr, mem_type, value);
+    if (H5Aclose(attr) < 0 || written < 0) fail();
   }
 
   /// data_sha256: the digest of every dataset written so far (detail::combine_digests).
@@ -161,27 +168,56 @@ class Writer {
 
   /// A one-dimensional array of variable-length strings; an empty list has extent 0.
   void attr(const Group& g, const char* name, const std::vector<std::string>& values) const {
-    const std::string what = fmt::format("{}: write attribute '{}'", g.path, name);
+    const auto fail = [&] { detail::fail(fmt::format("{}: write attribute '{}'", g.path, name)); };
     const hsize_t size = values.size();
-    Handle space = checked(H5Screate_simple(1, &size, nullptr), H5Sclose, what);
-    Handle attr =
-        checked(H5Acreate2(g.id(), name, string_.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT),
-                H5Aclose, what);
+    const hid_t space = H5Screate_simple(1, &size, nullptr);
+    if (space < 0) fail();
+    const hid_t attr = H5Acreate2(g.id(), name, string_.get(), space, H5P_DEFAULT, H5P_DEFAULT);
+    const herr_t space_closed = H5Sclose(space);
+    if (attr < 0 || space_closed < 0) {
+      if (attr >= 0) H5Aclose(attr);
+      fail();
+    }
+    herr_t written = 0;
     if (size > 0) {
       std::vector<const char*> texts;
       texts.reserve(values.size());
       for (const std::string& v : values) texts.push_back(v.c_str());
-      check(H5Awrite(attr.get(), string_.get(), texts.data()), what);
+      written = H5Awrite(attr, string_.get(), texts.data());
     }
-    check(attr.close(), what);
+    if (H5Aclose(attr) < 0 || written < 0) fail();
   }
 
  private:
   Handle dcpl_;
+  bool untimed_default_{false};
   Handle gcpl_;
   Handle string_;
+  Handle scalar_;  ///< the dataspace of every scalar attribute
   mutable std::map<std::string, Handle> open_;  ///< dataset path -> the dataset, still open
   mutable std::map<std::string, std::string> digests_;  ///< dataset path -> its digest
+};
+
+/// Switches object timestamps off in libhdf5's default dataset creation property list for its
+/// lifetime, restoring them after. Only for a file built under lib/io's mutex from start to end
+/// (write_atomically): every HDF5 call of the process is then ours. Otherwise the layout of the
+/// default list is the one dcpl_ sets (contiguous), so the files' bytes are unchanged.
+class UntimedDefaultDcpl {
+ public:
+  UntimedDefaultDcpl() {
+    check(H5Pget_obj_track_times(H5P_DATASET_CREATE_DEFAULT, &old_),
+          "read default dataset timestamps");
+    check(H5Pset_obj_track_times(H5P_DATASET_CREATE_DEFAULT, false),
+          "disable default dataset timestamps");
+    H5D_layout_t layout = H5Pget_layout(H5P_DATASET_CREATE_DEFAULT);
+    if (layout != H5D_CONTIGUOUS) detail::fail("default dataset layout is not contiguous");
+  }
+  ~UntimedDefaultDcpl() { H5Pset_obj_track_times(H5P_DATASET_CREATE_DEFAULT, old_); }
+  UntimedDefaultDcpl(const UntimedDefaultDcpl&) = delete;
+  UntimedDefaultDcpl& operator=(const UntimedDefaultDcpl&) = delete;
+
+ private:
+  hbool_t old_{true};
 };
 
 /// strerror text, thread-safe (the sweep writes from several threads).
@@ -792,7 +828,9 @@ void write_digests(const Writer& w, const Group& root, const RunRecord& run) {
 std::unique_ptr<FileImage> build_file(const RunRecord& run, const std::string& name) {
   auto image = std::make_unique<FileImage>();  // first: freed after the file is closed
   Handle file = create_file(name, data_bytes(run) + (std::size_t{64} << 10) * (run.stages.size() + 1), *image);
-  const Writer w;  // after the file: on an error its open datasets close first
+  const UntimedDefaultDcpl untimed;
+  Writer w;  // after the file: on an error its open datasets close first
+  w.use_untimed_default();
   {
     const Group root{checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"),
                      "/"};
