@@ -63,11 +63,6 @@ class Writer {
     check(H5Tset_cset(string_.get(), H5T_CSET_UTF8), "create string type");
   }
 
-  /// From now on dataset() creates with libhdf5's default creation property list, which it
-  /// takes by reference where it copies any other (~4 % of write_hdf5): only while an
-  /// UntimedDefaultDcpl lives (the default then has timestamps off, like dcpl_).
-  void use_untimed_default() { untimed_default_ = true; }
-
   Group group(const Group& parent, const std::string& name) const {
     const std::string path = parent.child(name);
     return Group{
@@ -134,11 +129,12 @@ class Writer {
   void scalar_attr(hid_t obj, const std::string& where, const char* name, hid_t file_type,
                    hid_t mem_type, const void* value) const {
     // The message is formatted only on a failure (213 attributes a file).
+    // (No HDF5 call between a failure and fail(): a successful one clears the error stack.)
     const auto fail = [&] { detail::fail(fmt::format("{}: write attribute '{}'", where, name)); };
-    const hid_t attr = H5Acreate2(obj, name, file_type, scalar_.get(), H5P_DEFAULT, H5P_DEFAULT);
-    if (attr < 0) fail();
-    const herr_t written = H5Awrite(attr, mem_type, value);
-    if (H5Aclose(attr) < 0 || written < 0) fail();
+    Handle attr(H5Acreate2(obj, name, file_type, scalar_.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+    if (attr.get() < 0) fail();
+    if (H5Awrite(attr.get(), mem_type, value) < 0) fail();
+    if (attr.close() < 0) fail();
   }
 
   /// data_sha256: the digest of every dataset written so far (detail::combine_digests).
@@ -170,27 +166,27 @@ class Writer {
   void attr(const Group& g, const char* name, const std::vector<std::string>& values) const {
     const auto fail = [&] { detail::fail(fmt::format("{}: write attribute '{}'", g.path, name)); };
     const hsize_t size = values.size();
-    const hid_t space = H5Screate_simple(1, &size, nullptr);
-    if (space < 0) fail();
-    const hid_t attr = H5Acreate2(g.id(), name, string_.get(), space, H5P_DEFAULT, H5P_DEFAULT);
-    const herr_t space_closed = H5Sclose(space);
-    if (attr < 0 || space_closed < 0) {
-      if (attr >= 0) H5Aclose(attr);
-      fail();
-    }
-    herr_t written = 0;
+    const Handle space(H5Screate_simple(1, &size, nullptr), H5Sclose);
+    if (space.get() < 0) fail();
+    Handle attr(H5Acreate2(g.id(), name, string_.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT),
+                H5Aclose);
+    if (attr.get() < 0) fail();
     if (size > 0) {
       std::vector<const char*> texts;
       texts.reserve(values.size());
       for (const std::string& v : values) texts.push_back(v.c_str());
-      written = H5Awrite(attr, string_.get(), texts.data());
+      if (H5Awrite(attr.get(), string_.get(), texts.data()) < 0) fail();
     }
-    if (H5Aclose(attr) < 0 || written < 0) fail();
+    if (attr.close() < 0) fail();
   }
 
  private:
+  friend class UntimedDefaultDcpl;
   Handle dcpl_;
-  bool untimed_default_{false};
+  /// dataset() creates with libhdf5's default creation property list, which libhdf5 takes by
+  /// reference where it copies any other (~4 % of write_hdf5): set by an UntimedDefaultDcpl, while
+  /// the default has timestamps off like dcpl_.
+  mutable bool untimed_default_{false};
   Handle gcpl_;
   Handle string_;
   Handle scalar_;  ///< the dataspace of every scalar attribute
@@ -198,25 +194,31 @@ class Writer {
   mutable std::map<std::string, std::string> digests_;  ///< dataset path -> its digest
 };
 
-/// Switches object timestamps off in libhdf5's default dataset creation property list for its
-/// lifetime, restoring them after. Only for a file built under lib/io's mutex from start to end
-/// (write_atomically): every HDF5 call of the process is then ours. Otherwise the layout of the
-/// default list is the one dcpl_ sets (contiguous), so the files' bytes are unchanged.
+/// While it lives, `w`'s datasets are created with libhdf5's default dataset creation property
+/// list, whose object timestamps it switches off (and back on after). Only within one hold of
+/// lib/io's mutex: every HDF5 call of the process is then ours. The default list's other
+/// properties are those of Writer::dcpl_ (contiguous layout, checked), so the datasets and their
+/// properties are the same; only where libhdf5 places objects in the file differs.
 class UntimedDefaultDcpl {
  public:
-  UntimedDefaultDcpl() {
+  explicit UntimedDefaultDcpl(const Writer& w) : w_(w) {
     check(H5Pget_obj_track_times(H5P_DATASET_CREATE_DEFAULT, &old_),
           "read default dataset timestamps");
+    if (H5Pget_layout(H5P_DATASET_CREATE_DEFAULT) != H5D_CONTIGUOUS)
+      detail::fail("default dataset layout is not contiguous");
     check(H5Pset_obj_track_times(H5P_DATASET_CREATE_DEFAULT, false),
           "disable default dataset timestamps");
-    H5D_layout_t layout = H5Pget_layout(H5P_DATASET_CREATE_DEFAULT);
-    if (layout != H5D_CONTIGUOUS) detail::fail("default dataset layout is not contiguous");
+    w_.untimed_default_ = true;
   }
-  ~UntimedDefaultDcpl() { H5Pset_obj_track_times(H5P_DATASET_CREATE_DEFAULT, old_); }
+  ~UntimedDefaultDcpl() {
+    w_.untimed_default_ = false;
+    H5Pset_obj_track_times(H5P_DATASET_CREATE_DEFAULT, old_);
+  }
   UntimedDefaultDcpl(const UntimedDefaultDcpl&) = delete;
   UntimedDefaultDcpl& operator=(const UntimedDefaultDcpl&) = delete;
 
  private:
+  const Writer& w_;
   hbool_t old_{true};
 };
 
@@ -731,6 +733,11 @@ class FileImage {
     return c;
   }
 
+  /// The memory the first allocation takes (at least), an estimate of the file's size: the core
+  /// driver then grows the file in small steps within it, zeroing only what the file reaches
+  /// (its pages are touched as the file grows into them), not a whole increment beyond it.
+  void reserve(std::size_t bytes) { reserve_ = bytes; }
+
   /// After the file's last write: its bytes are the first `size` of the memory.
   void set_size(std::size_t size) {
     if (size > capacity_) detail::fail("file image larger than its memory");
@@ -740,14 +747,18 @@ class FileImage {
  private:
   void* resize(void* ptr, std::size_t size) {
     if (ptr != nullptr && ptr != mem_) return std::realloc(ptr, size);  // not the file's memory
-    void* p = std::realloc(mem_, size);
+    if (size <= capacity_) return mem_;
+    // Beyond the reservation the memory grows by half again, so the small steps stay cheap.
+    const std::size_t capacity = std::max({size, reserve_, capacity_ + capacity_ / 2});
+    void* p = std::realloc(mem_, capacity);
     if (p == nullptr) return nullptr;  // mem_ unchanged, libhdf5 reports the failure
     mem_ = p;
-    capacity_ = size;
+    capacity_ = capacity;
     return p;
   }
 
   void* mem_{nullptr};
+  std::size_t reserve_{0};
   std::size_t capacity_{0};
   std::size_t size_{0};
 };
@@ -767,16 +778,17 @@ void keep_free_lists() {
   (void)done;
 }
 
-/// Creates the file in memory, in `image`; `increment` is the image's growth step.
-Handle create_file(const std::string& name, std::size_t increment, FileImage& image) {
+/// Creates the file in memory, in `image`, which reserves `estimate` bytes for it.
+Handle create_file(const std::string& name, std::size_t estimate, FileImage& image) {
   keep_free_lists();
   Handle fcpl = checked(H5Pcreate(H5P_FILE_CREATE), H5Pclose, "create file creation property list");
   check(H5Pset_obj_track_times(fcpl.get(), false), "disable root group timestamps");
   Handle fapl = checked(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "create file access property list");
   check(H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG), "set file close degree");
-  constexpr std::size_t kMiB = std::size_t{1} << 20;
-  increment = std::max(kMiB, (increment + kMiB - 1) / kMiB * kMiB);
-  check(H5Pset_fapl_core(fapl.get(), increment, /*backing_store=*/false), "set in-memory file driver");
+  // The driver's growth step, which it zeroes at once: small, within the reserved memory.
+  image.reserve(estimate);
+  constexpr std::size_t kIncrement = std::size_t{64} << 10;
+  check(H5Pset_fapl_core(fapl.get(), kIncrement, /*backing_store=*/false), "set in-memory file driver");
   // No sieve buffer: in memory it only adds a copy of every small dataset's bytes (and its
   // flush) to the one into the image (-4.5 % of libhdf5's instructions of a write; same bytes).
   check(H5Pset_sieve_buf_size(fapl.get(), 0), "disable sieve buffer");
@@ -828,9 +840,8 @@ void write_digests(const Writer& w, const Group& root, const RunRecord& run) {
 std::unique_ptr<FileImage> build_file(const RunRecord& run, const std::string& name) {
   auto image = std::make_unique<FileImage>();  // first: freed after the file is closed
   Handle file = create_file(name, data_bytes(run) + (std::size_t{64} << 10) * (run.stages.size() + 1), *image);
-  const UntimedDefaultDcpl untimed;
-  Writer w;  // after the file: on an error its open datasets close first
-  w.use_untimed_default();
+  const Writer w;  // after the file: on an error its open datasets close first
+  const UntimedDefaultDcpl untimed(w);
   {
     const Group root{checked(H5Gopen2(file.get(), "/", H5P_DEFAULT), H5Gclose, "open root group"),
                      "/"};
