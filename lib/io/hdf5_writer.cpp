@@ -1034,6 +1034,11 @@ class StreamedDataset {
       const std::int32_t v32 = *fill;
       std::memcpy(fill_pattern_, size == 1 ? static_cast<const void*>(&v8) : static_cast<const void*>(&v32), size);
       fill_bytes_ = size;
+    } else if (!compress) {
+      // No fill value and no filter: every row is written, so a chunk need not be filled first.
+      // libhdf5 then writes a block straight from `data` into the file instead of zeroing a
+      // chunk buffer (fresh pages), copying the block in and writing that.
+      check(H5Pset_fill_time(dcpl.get(), H5D_FILL_TIME_NEVER), path_ + ": set fill time");
     }
     // No chunk cache: every block is written as whole chunks (stream_block_rows), straight to the
     // file; the cache would only hold memory.
@@ -1335,6 +1340,7 @@ class ResultStream::Impl {
 
   void end_stage(const StageRecord& rec) {
     guarded([&] {
+      const UntimedDefaultDcpl untimed(*writer_);  // within this hold of the mutex
       Stage& st = *stage_;
       if (st.series) {
         if (!st.kernel_created) create_kernel(rec, nullptr);
