@@ -45,8 +45,10 @@ const IdentifierOptions& checked(const IdentifierOptions& o, Eigen::Index n, Eig
 typedef double Vec4 __attribute__((vector_size(32)));
 // Only inside always-inlined functions, so the default build's ABI for a 32-byte vector (-Wpsabi,
 // up to the end of InstrumentalKernels) never applies.
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wpsabi"
+#endif
 
 [[gnu::always_inline]] inline Vec4 load4(const double* p) {
   Vec4 v;
@@ -447,7 +449,9 @@ struct InstrumentalKernels {
     return body(id);
   }
 };
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic pop
+#endif
 
 InstrumentalIdentifier::InstrumentalIdentifier(const IdentifierOptions& options, Eigen::Index n,
                                                Eigen::Index m, Eigen::Index p,
