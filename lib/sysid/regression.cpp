@@ -152,7 +152,77 @@ bool Regression::invert_t11(double min_rcond) {
   return rcond_ >= min_rcond;
 }
 
+// solve() for the square-root form with q <= 2 and r <= 2 (the reference rows of one
+// oscillator), on raw storage instead of Eigen's dynamic-size expressions, whose set-up dominated
+// at this size. Every sum has at most two terms, and two terms sum to the same bits in either
+// order, so the result is bitwise solve()'s general path (the same operations otherwise).
+bool Regression::solve_small(double count, double min_rcond) {
+  const Eigen::Index q = q_, r = r_, d = q_ + r_;
+  const double* T = T_.data();  // (q + r) × (q + r), column-major
+  const auto t = [T, d](Eigen::Index i, Eigen::Index j) { return T[i + j * d]; };
+  double rinv[2][2] = {{0.0, 0.0}, {0.0, 0.0}};  // rinv[i][j] = T11⁻¹(i, j)
+  double colnorm[2] = {0.0, 0.0}, rss[2] = {0.0, 0.0};
+  for (Eigen::Index i = 0; i < r; ++i) {
+    double s = 0.0;
+    for (Eigen::Index l = q; l <= q + i; ++l) s += t(l, q + i) * t(l, q + i);
+    rss[i] = s;
+  }
+  rcond_ = 0.0;
+  for (Eigen::Index j = 0; j < q; ++j) {
+    double s = 0.0;
+    for (Eigen::Index i = 0; i <= j; ++i) s += t(i, j) * t(i, j);
+    colnorm[j] = std::sqrt(s);
+    if (!(colnorm[j] > 0.0) || t(j, j) == 0.0 || !std::isfinite(colnorm[j])) return false;
+  }
+  // upper_triangular_inverse at q <= 2.
+  for (Eigen::Index i = q - 1; i >= 0; --i) {
+    const double tii = t(i, i);
+    rinv[i][i] = 1.0 / tii;
+    for (Eigen::Index l = i + 1; l < q; ++l) {
+      const double til = t(i, l);
+      for (Eigen::Index j = l; j < q; ++j) rinv[i][j] += til * rinv[l][j];
+    }
+    for (Eigen::Index j = i + 1; j < q; ++j) rinv[i][j] = -rinv[i][j] / tii;
+  }
+  double norm_r = 0.0, norm_rinv = 0.0;
+  for (Eigen::Index j = 0; j < q; ++j) {
+    double sr = 0.0, si = 0.0;
+    for (Eigen::Index i = 0; i <= j; ++i) {
+      sr += std::abs(t(i, j));
+      si += std::abs(colnorm[i] * rinv[i][j]);
+    }
+    norm_r = std::max(norm_r, sr / colnorm[j]);
+    norm_rinv = std::max(norm_rinv, si);
+  }
+  const double kappa = norm_r * norm_rinv;
+  if (!std::isfinite(kappa)) return false;
+  rcond_ = 1.0 / (kappa * kappa);
+  if (!(rcond_ >= min_rcond)) return false;
+  double theta[2][2] = {{0.0, 0.0}, {0.0, 0.0}};  // theta[i][j] = Σ_k T12(k, i) T11⁻¹(j, k)
+  bool finite = true;
+  for (Eigen::Index i = 0; i < r; ++i) {
+    for (Eigen::Index j = 0; j < q; ++j) {
+      double s = 0.0;
+      for (Eigen::Index k = 0; k < q; ++k) s += t(k, q + i) * rinv[j][k];
+      theta[i][j] = s;
+      finite = finite && std::isfinite(s);
+    }
+    finite = finite && std::isfinite(rss[i]);
+  }
+  if (!finite) return false;
+  for (Eigen::Index i = 0; i < r; ++i)
+    for (Eigen::Index j = 0; j < q; ++j) theta_t_(i, j) = theta[i][j];
+  const double dof = std::max(1.0, count - static_cast<double>(q));
+  for (Eigen::Index j = 0; j < q; ++j) {
+    double g = 0.0;
+    for (Eigen::Index k = 0; k < q; ++k) g += rinv[j][k] * rinv[j][k];
+    for (Eigen::Index i = 0; i < r; ++i) stddev_(i, j) = std::sqrt(rss[i] / dof * g);
+  }
+  return true;
+}
+
 bool Regression::solve(double count, double min_rcond) {
+  if (form_ == Form::kSquareRoot && q_ <= 2 && r_ <= 2) return solve_small(count, min_rcond);
   if (form_ == Form::kSquareRoot) {
     t11_ = T_.topLeftCorner(q_, q_);
     t12_ = T_.topRightCorner(q_, r_);

@@ -59,6 +59,7 @@ class Regression {
   Eigen::Index outputs() const { return r_; }
 
  private:
+  bool solve_small(double count, double min_rcond);  // kSquareRoot, q <= 2, r <= 2
   bool factor_gram();                 // kGram: T11 from G, false if not positive definite
   bool invert_t11(double min_rcond);  // rinv_ = T11⁻¹ and rcond_; false if too ill-conditioned
 
