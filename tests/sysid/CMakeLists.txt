@@ -1,2 +1,2 @@
-scl_add_test(sysid SOURCES identifier_test.cpp instrumental_test.cpp small_product_test.cpp LIBS scl::sysid)
+scl_add_test(sysid SOURCES identifier_test.cpp instrumental_test.cpp triangular_inverse_test.cpp LIBS scl::sysid)
 # The identifier's allocation check is in tests/no_malloc.
