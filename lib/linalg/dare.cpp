@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "linalg/eig.hpp"
+#include "linalg/small_product.hpp"
 
 namespace scl::linalg {
 
@@ -98,15 +99,20 @@ const DareResult& DareSolver::solve(const Eigen::MatrixXd& A, const Eigen::Matri
   bool converged = false;
   for (int it = 0; it < options.max_iterations; ++it) {
     out.iterations = it + 1;
-    W_in_.noalias() = I_ + Gk_ * Hk_;  // W = I + G_k H_k
+    // The products by detail::assign_product (bitwise Eigen's; dst = A + B C is Eigen's dst = A,
+    // then dst += B C, i.e. fl(A + fl(B C)) per entry, as the sums below).
+    detail::assign_product(W_in_, Gk_, Hk_);
+    W_in_ += I_;  // W = I + G_k H_k
     W_.compute(W_in_);
     WinvA_ = W_.solve(Ak_);  // W⁻¹ A_k
     WinvG_ = W_.solve(Gk_);  // W⁻¹ G_k
-    AtH_.noalias() = Ak_.transpose() * Hk_;
-    H_next_.noalias() = Hk_ + AtH_ * WinvA_;  // H_k + A_kᵀ H_k W⁻¹ A_k
-    AWinvG_.noalias() = Ak_ * WinvG_;
-    G_next_.noalias() = Gk_ + AWinvG_ * Ak_.transpose();  // G_k + A_k W⁻¹ G_k A_kᵀ
-    A_next_.noalias() = Ak_ * WinvA_;
+    detail::assign_product(AtH_, Ak_.transpose(), Hk_);
+    detail::assign_product(H_next_, AtH_, WinvA_);
+    H_next_ += Hk_;  // H_k + A_kᵀ H_k W⁻¹ A_k
+    detail::assign_product(AWinvG_, Ak_, WinvG_);
+    detail::assign_product(G_next_, AWinvG_, Ak_.transpose());
+    G_next_ += Gk_;  // G_k + A_k W⁻¹ G_k A_kᵀ
+    detail::assign_product(A_next_, Ak_, WinvA_);
     // In place as the plain formulation wrote them (the same reads and writes).
     H_next_ = 0.5 * (H_next_ + H_next_.transpose());
     G_next_ = 0.5 * (G_next_ + G_next_.transpose());
