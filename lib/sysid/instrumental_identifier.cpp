@@ -37,8 +37,8 @@ const IdentifierOptions& checked(const IdentifierOptions& o, Eigen::Index n, Eig
   return o;
 }
 
-// The solve's kernels work on raw column-major storage: every loop either runs over a contiguous
-// column (y += a·x, elementwise, so a wider build gives the same entries) or is a sequential sum.
+// The solve's kernels work on raw column-major storage: every vector operation is elementwise
+// and every sum runs in a fixed order, so a wider build gives the same entries.
 
 // Four doubles as one value (GCC/Clang vector extension): elementwise arithmetic, one AVX
 // register in the AVX2 build, two SSE2 registers in the default one, the same entries either way.
@@ -251,9 +251,9 @@ inline void add_outer_body(double* dst, Eigen::Index ld, Eigen::Index rows, Eige
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(__AVX2__)
 // The same loop compiled for AVX2 (no FMA: the target is avx2 alone), chosen at run time.
-__attribute__((target("avx2"))) void add_outer_avx2(double* dst, Eigen::Index ld,
-                                                    Eigen::Index rows, Eigen::Index cols,
-                                                    const double* a, const double* b) {
+__attribute__((target("avx2"))) void add_outer_avx2(double* dst, Eigen::Index ld, Eigen::Index rows,
+                                                    Eigen::Index cols, const double* a,
+                                                    const double* b) {
   add_outer_body(dst, ld, rows, cols, a, b);
 }
 #define SCL_SYSID_AVX2_DISPATCH 1
@@ -265,17 +265,16 @@ __attribute__((target("avx2"))) void add_outer_avx2(double* dst, Eigen::Index ld
 void add_outer(Eigen::Ref<Eigen::MatrixXd> dst, const double* a, const double* b, bool wide) {
   (void)wide;
 #if SCL_SYSID_AVX2_DISPATCH
-  if (wide)
-    return add_outer_avx2(dst.data(), dst.outerStride(), dst.rows(), dst.cols(), a, b);
+  if (wide) return add_outer_avx2(dst.data(), dst.outerStride(), dst.rows(), dst.cols(), a, b);
 #endif
   add_outer_body(dst.data(), dst.outerStride(), dst.rows(), dst.cols(), a, b);
 }
 
 }  // namespace
 
-// The solve's arithmetic between its factorisations, on raw column-major storage, built twice
-// (default and AVX2, chosen at run time; the same entries either way: every vectorisable loop is
-// elementwise, every sum sequential).
+// The whole solve, on raw column-major storage, built twice (default and AVX2, chosen at run
+// time by InstrumentalIdentifier::wide_vectors(); the same entries either way: every vector
+// operation is elementwise, every sum in a fixed order).
 struct InstrumentalKernels {
   // X = Tz⁻ᵀ Dz⁻¹ [S_zφ S_zy] (column c: Σ_k w_k S(k, l + c) · row k of Tz⁻¹, lower triangular
   // once transposed) and M = X_φᵀ X_φ.
@@ -318,8 +317,8 @@ struct InstrumentalKernels {
     double* C = id.cq_.data();
     for (Eigen::Index j = 0; j < Q; ++j)
       for (Eigen::Index k = 0; k < Q; ++k) C[k + j * Q] = tmi[k + j * Q] * wm[k];
-    small_gemm<Zeros::kCUpper>(U, L, X, L, C, 1, Q, L, Q, Q);    // X_φ Dm⁻¹ Tm⁻¹
-    small_gemm<Zeros::kXUpper>(Y, L, ti, L, U, 1, L, L, L, Q);   // Tz⁻¹ U
+    small_gemm<Zeros::kCUpper>(U, L, X, L, C, 1, Q, L, Q, Q);     // X_φ Dm⁻¹ Tm⁻¹
+    small_gemm<Zeros::kXUpper>(Y, L, ti, L, U, 1, L, L, L, Q);    // Tz⁻¹ U
     small_gemm<Zeros::kCLower>(Ht, L, Y, L, tmi, Q, 1, L, Q, Q);  // Y Tm⁻ᵀ
     for (Eigen::Index j = 0; j < Q; ++j)
       for (Eigen::Index i = 0; i < L; ++i) Ht[i + j * L] *= wm[j] * wz[i];
@@ -389,19 +388,23 @@ struct InstrumentalKernels {
     id.rcond_m_ = 0.0;
     if (id.count_ < static_cast<double>(id.q_) + 1.0) return false;
     const Eigen::Index L = id.l_, Q = id.q_, N = id.n_;
-    // 2SLS (2): S_zz = Dz TzᵀTz Dz; X = Tz⁻ᵀ Dz⁻¹ [S_zφ S_zy] (its left q columns give M = XᵀX).
+    // 2SLS (2): S_zz = Dz TzᵀTz Dz (tz_ holds Tzᵀ, lower; tz_inv_ holds Tz⁻¹, upper);
+    // X = Tz⁻ᵀ Dz⁻¹ [S_zφ S_zy] (its left q columns give M = XᵀX).
     Eigen::Index active = 0;
-    if (!equilibrated_cholesky(id.s0_.topLeftCorner(L, L), true, id.dz_, id.wz_, id.tz_, id.piv_, &active)) return false;
+    if (!equilibrated_cholesky(id.s0_.topLeftCorner(L, L), true, id.dz_, id.wz_, id.tz_, id.piv_,
+                               &active))
+      return false;
     if (active < Q) return false;
     id.rcond_zz_ = inverse_rcond(id.tz_, id.tz_inv_);
     if (!(id.rcond_zz_ >= id.options_.min_rcond)) return false;
     first_stage(id);
-    if (!equilibrated_cholesky(id.mm_, false, id.dm_, id.wm_, id.tm_, id.piv_, nullptr)) return false;
+    if (!equilibrated_cholesky(id.mm_, false, id.dm_, id.wm_, id.tm_, id.piv_, nullptr))
+      return false;
     id.rcond_m_ = inverse_rcond(id.tm_, id.tm_inv_);
     if (!(id.rcond_m_ >= id.options_.min_rcond)) return false;
     second_stage(id);
     if (!id.theta_new_.allFinite()) return false;
-  
+
     // Γ₁ = −A Σ_v, Σ_v = diag(s): s_j by least squares on column j.
     const double dof1 = std::max(1.0, id.pairs_ - static_cast<double>(Q));
     for (Eigen::Index j = 0; j < N; ++j) {
@@ -411,7 +414,7 @@ struct InstrumentalKernels {
       id.noise_new_(j) = std::max(0.0, sj);
     }
     if (!id.noise_new_.allFinite()) return false;
-  
+
     // (3), output i = row i of [A B].
     for (Eigen::Index i = 0; i < N; ++i) {
       const double a_ii = id.theta_new_(i, i);
@@ -598,7 +601,8 @@ bool InstrumentalIdentifier::observe(const Eigen::Ref<const Eigen::VectorXd>& x,
     if (have_s_prev_) {
       // s_.tail(q + n) and s_prev_.tail(q + n) start at index l.
       add_outer(s1_.topLeftCorner(l_, l_), s_.data(), s_prev_.data(), wide_);
-      add_outer(s1_.bottomRightCorner(q_ + n_, q_ + n_), s_.data() + l_, s_prev_.data() + l_, wide_);
+      add_outer(s1_.bottomRightCorner(q_ + n_, q_ + n_), s_.data() + l_, s_prev_.data() + l_,
+                wide_);
       pairs_ += 1.0;
     } else {
       open_run();
