@@ -683,7 +683,7 @@ namespace {
 // form the product x_i·y_j and add it), so the sums are bitwise those of the per-row updates,
 // while each entry is loaded and stored once per block instead of once per row. Elementwise,
 // so any vector width gives the same result: the AVX2 build is chosen at run time.
-template <bool Lower, bool Forget>
+template <bool Forget>
 inline __attribute__((always_inline)) void add_outer_column(
     double* __restrict a, Eigen::Index j, Eigen::Index i, Eigen::Index rows,
     const double* __restrict X, Eigen::Index ldx, const double* __restrict Y, Eigen::Index ldy,
@@ -712,7 +712,7 @@ inline __attribute__((always_inline)) void add_outer_rows_body(
     Eigen::Index i = 0;
     if (Lower) {  // the diagonal block, entry by entry (i >= j)
       for (Eigen::Index j = j0; j < j0 + kCols; ++j)
-        add_outer_column<Lower, Forget>(A + j * lda, j, j, std::min(rows, j0 + kCols), X, ldx, Y,
+        add_outer_column<Forget>(A + j * lda, j, j, std::min(rows, j0 + kCols), X, ldx, Y,
                                         ldy, b, lambda);
       i = j0 + kCols;
     }
@@ -735,7 +735,7 @@ inline __attribute__((always_inline)) void add_outer_rows_body(
         for (Eigen::Index t = 0; t < kBlock; ++t) A[i + t + (j0 + q) * lda] = acc[q][t];
     }
     for (Eigen::Index q = 0; q < kCols; ++q)
-      add_outer_column<Lower, Forget>(A + (j0 + q) * lda, j0 + q, i, rows, X, ldx, Y, ldy, b,
+      add_outer_column<Forget>(A + (j0 + q) * lda, j0 + q, i, rows, X, ldx, Y, ldy, b,
                                       lambda);
   }
   for (Eigen::Index j = j0; j < cols; ++j) {
@@ -755,7 +755,7 @@ inline __attribute__((always_inline)) void add_outer_rows_body(
       }
       for (Eigen::Index t = 0; t < kBlock; ++t) a[i + t] = acc[t];
     }
-    add_outer_column<Lower, Forget>(a, j, i, rows, X, ldx, Y, ldy, b, lambda);
+    add_outer_column<Forget>(a, j, i, rows, X, ldx, Y, ldy, b, lambda);
   }
 }
 

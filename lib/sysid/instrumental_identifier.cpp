@@ -139,11 +139,11 @@ inline double dot(const double* a, const double* b, Eigen::Index n) {
 // Lower L with LLᵀ = D⁻¹ G D⁻¹, D = sqrt(diag G) (Jacobi equilibration, as Regression's Gram
 // form), w = D⁻¹, by columns: column j below the diagonal is (g̃_j − Σ_{k<j} L(j, k) L(:, k))
 // / L(j, j), four rows at a time. With `allow_zero`, a row of G with zero diagonal (a signal that
-// carried no data) gets d = w = 0 and a unit row in the equilibrated matrix, i.e. it is left
+// carried no data) gets w = 0 and a unit row in the equilibrated matrix, i.e. it is left
 // out. `diag` is workspace of G's size. False if not positive definite.
 [[gnu::always_inline]] inline bool equilibrated_cholesky(const Eigen::Ref<const Eigen::MatrixXd>& G,
-                                                         bool allow_zero, Eigen::VectorXd& d,
-                                                         Eigen::VectorXd& w, Eigen::MatrixXd& Lm,
+                                                         bool allow_zero, Eigen::VectorXd& w,
+                                                         Eigen::MatrixXd& Lm,
                                                          Eigen::VectorXd& diag,
                                                          Eigen::Index* active) {
   const Eigen::Index q = G.rows();
@@ -151,11 +151,9 @@ inline double dot(const double* a, const double* b, Eigen::Index n) {
   for (Eigen::Index j = 0; j < q; ++j) {
     const double g = G(j, j);
     if (g > 0.0 && std::isfinite(g)) {
-      d(j) = std::sqrt(g);
-      w(j) = 1.0 / d(j);
+      w(j) = 1.0 / std::sqrt(g);
       ++count;
     } else if (allow_zero && g == 0.0) {
-      d(j) = 0.0;
       w(j) = 0.0;
     } else {
       return false;
@@ -391,14 +389,14 @@ struct InstrumentalKernels {
     // 2SLS (2): S_zz = Dz TzᵀTz Dz (tz_ holds Tzᵀ, lower; tz_inv_ holds Tz⁻¹, upper);
     // X = Tz⁻ᵀ Dz⁻¹ [S_zφ S_zy] (its left q columns give M = XᵀX).
     Eigen::Index active = 0;
-    if (!equilibrated_cholesky(id.s0_.topLeftCorner(L, L), true, id.dz_, id.wz_, id.tz_, id.piv_,
+    if (!equilibrated_cholesky(id.s0_.topLeftCorner(L, L), true, id.wz_, id.tz_, id.piv_,
                                &active))
       return false;
     if (active < Q) return false;
     id.rcond_zz_ = inverse_rcond(id.tz_, id.tz_inv_);
     if (!(id.rcond_zz_ >= id.options_.min_rcond)) return false;
     first_stage(id);
-    if (!equilibrated_cholesky(id.mm_, false, id.dm_, id.wm_, id.tm_, id.piv_, nullptr))
+    if (!equilibrated_cholesky(id.mm_, false, id.wm_, id.tm_, id.piv_, nullptr))
       return false;
     id.rcond_m_ = inverse_rcond(id.tm_, id.tm_inv_);
     if (!(id.rcond_m_ >= id.options_.min_rcond)) return false;
@@ -478,7 +476,6 @@ InstrumentalIdentifier::InstrumentalIdentifier(const IdentifierOptions& options,
       ends_sum_(l_, l_),
       s_(d_),
       s_prev_(d_),
-      z_prev_(l_),
       phi_prev_(q_),
       x_next_prev_(n),
       tz_(l_, l_),
@@ -501,9 +498,7 @@ InstrumentalIdentifier::InstrumentalIdentifier(const IdentifierOptions& options,
       hr_(q_, l_),
       cq_(q_, q_),
       tw_(n, q_ + n),
-      dz_(l_),
       wz_(l_),
-      dm_(q_),
       wm_(q_),
       d00_(q_),
       d10_(q_),

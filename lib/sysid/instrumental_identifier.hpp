@@ -114,14 +114,14 @@ class InstrumentalIdentifier final : public Identifier {
   void close_run();
   Eigen::MatrixXd s0_, s1_, starts_, ends_, starts_sum_, ends_sum_;
   Eigen::Index runs_started_{0}, runs_closed_{0};
-  Eigen::VectorXd s_, s_prev_, z_prev_, phi_prev_, x_next_prev_;
+  Eigen::VectorXd s_, s_prev_, phi_prev_, x_next_prev_;
   bool have_phi_prev_{false}, have_s_prev_{false};
   double count_{0.0}, pairs_{0.0};
   // Solve workspace (sized at construction).
   Eigen::MatrixXd tz_, tz_inv_, x_, mm_, tm_, tm_inv_, u_, y_, ht_, v_, theta_new_, theta_,
       cw_, g1_;
   Eigen::MatrixXd xs_, tzt_, xt_, hr_, cq_, tw_;
-  Eigen::VectorXd dz_, wz_, dm_, wm_, d00_, d10_, d11_, piv_;
+  Eigen::VectorXd wz_, wm_, d00_, d10_, d11_, piv_;
   Eigen::VectorXd noise_var_, noise_new_;
   double rcond_zz_{0.0}, rcond_m_{0.0};
   std::int64_t updates_{0};

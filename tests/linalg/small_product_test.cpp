@@ -2,32 +2,17 @@
 // rhs` on every shape up to 24, with plain, transposed and block operands.
 #include <catch2/catch.hpp>
 
-#include <cmath>
-#include <cstring>
 #include <random>
 
+#include "bitwise.hpp"
 #include "linalg/small_product.hpp"
 
 using Eigen::Index;
 using Eigen::MatrixXd;
 using scl::linalg::detail::assign_product;
 
-namespace {
-
-MatrixXd random_matrix(Index rows, Index cols, std::mt19937_64& rng) {
-  std::normal_distribution<double> normal;
-  MatrixXd m(rows, cols);
-  // Magnitudes over several decades, so that the rounding depends on the summation order.
-  for (Index i = 0; i < m.size(); ++i) m(i) = normal(rng) * std::exp(3.0 * normal(rng));
-  return m;
-}
-
-bool same_bits(const MatrixXd& a, const MatrixXd& b) {
-  return a.rows() == b.rows() && a.cols() == b.cols() &&
-         std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
-}
-
-}  // namespace
+using scl::test::same_bits;
+using scl::test::wide_random_matrix;
 
 TEST_CASE("assign_product equals Eigen's product bitwise for every shape up to 24", "[linalg]") {
   std::mt19937_64 rng(26);
@@ -36,8 +21,10 @@ TEST_CASE("assign_product equals Eigen's product bitwise for every shape up to 2
     for (Index depth = 0; depth <= 24; ++depth) {
       for (Index cols = 1; cols <= 24; ++cols) {
         const int layout = static_cast<int>((rows + 3 * depth + 7 * cols) % 4);
-        const MatrixXd a = layout & 1 ? random_matrix(depth, rows, rng) : random_matrix(rows, depth, rng);
-        const MatrixXd b = layout & 2 ? random_matrix(cols, depth, rng) : random_matrix(depth, cols, rng);
+        const MatrixXd a = layout & 1 ? wide_random_matrix(depth, rows, rng)
+                                      : wide_random_matrix(rows, depth, rng);
+        const MatrixXd b = layout & 2 ? wide_random_matrix(cols, depth, rng)
+                                      : wide_random_matrix(depth, cols, rng);
         MatrixXd eigen(rows, cols), ours(rows, cols);
         auto check = [&](const auto& lhs, const auto& rhs) {
           eigen.noalias() = lhs * rhs;
@@ -63,7 +50,7 @@ TEST_CASE("assign_product equals Eigen's product bitwise for every shape up to 2
 
 TEST_CASE("assign_product on blocks of larger matrices equals Eigen's product", "[linalg]") {
   std::mt19937_64 rng(17);
-  const MatrixXd big = random_matrix(30, 30, rng);
+  const MatrixXd big = wide_random_matrix(30, 30, rng);
   for (Index rows = 2; rows <= 14; ++rows) {
     for (Index depth = 1; depth <= 14; ++depth) {
       for (Index cols = 2; cols <= 14; ++cols) {

@@ -3,36 +3,22 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
-#include <cstring>
 #include <random>
 
+#include "bitwise.hpp"
 #include "sysid/regression.hpp"
 
 using Eigen::Index;
 using Eigen::MatrixXd;
 
-namespace {
-
-MatrixXd random_matrix(Index rows, Index cols, std::mt19937_64& rng) {
-  std::normal_distribution<double> normal;
-  MatrixXd m(rows, cols);
-  // Magnitudes over several decades, so that the rounding depends on the summation order.
-  for (Index i = 0; i < m.size(); ++i) m(i) = normal(rng) * std::exp(3.0 * normal(rng));
-  return m;
-}
-
-bool same_bits(const MatrixXd& a, const MatrixXd& b) {
-  return a.rows() == b.rows() && a.cols() == b.cols() &&
-         std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
-}
-
-}  // namespace
+using scl::test::same_bits;
+using scl::test::wide_random_matrix;
 
 TEST_CASE("upper_triangular_inverse equals column-by-column back substitution", "[sysid]") {
   std::mt19937_64 rng(5);
   for (Index q = 1; q <= 24; ++q) {
     for (int trial = 0; trial < 5; ++trial) {
-      MatrixXd t = random_matrix(q, q, rng).triangularView<Eigen::Upper>();
+      MatrixXd t = wide_random_matrix(q, q, rng).triangularView<Eigen::Upper>();
       for (Index j = 0; j < q; ++j) t(j, j) = std::abs(t(j, j)) + 1e-3;
       MatrixXd reference = MatrixXd::Zero(q, q);  // the loop order the function had before
       for (Index j = 0; j < q; ++j) {
